@@ -1,0 +1,175 @@
+"""Sample and run files (HDF5, DESIGN.md §4), validated on read and written atomically.
+
+Sample file: root attrs format="jaxdem-sample", version=1, dim, length, thickness,
+de_density; datasets particles/position, particles/radius, bonds/pairs; optional
+pores/center, pores/radius. We also write the optional attr `material_density` (ρ of the
+dense material that ρ_DE came from); readers treat it as optional.
+
+Run file: root attrs format="jaxdem-run", version=1, the run configuration, the sample's
+SHA-256, results; datasets history/*, optional snapshots/NNNN/*.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from jaxdem.sample.base import Sample, SampleError
+
+SAMPLE_FORMAT = "jaxdem-sample"
+RUN_FORMAT = "jaxdem-run"
+VERSION = 1
+
+HISTORY_KEYS = ("time", "strain", "strain_rate", "stress_xmin", "stress_xmax", "stress",
+                "broken_ratio", "kinetic_energy", "strain_energy")
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside `path`; rename it onto `path` only on success."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def sha256(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _attr_str(v):
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
+def read_sample(path) -> Sample:
+    """Read and validate a sample file; any problem raises SampleError naming it."""
+    path = Path(path)
+    if not path.exists():
+        raise SampleError(f"{path}: no such file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise SampleError(f"{path}: not a readable HDF5 file ({e})") from None
+    with f:
+        a = f.attrs
+        fmt = _attr_str(a.get("format", ""))
+        if fmt != SAMPLE_FORMAT:
+            raise SampleError(f"{path}: attribute format is {fmt!r}, expected {SAMPLE_FORMAT!r}")
+        if int(a.get("version", -1)) != VERSION:
+            raise SampleError(f"{path}: unsupported sample version {a.get('version')!r} (expected {VERSION})")
+        for key in ("dim", "length", "thickness", "de_density"):
+            if key not in a:
+                raise SampleError(f"{path}: missing root attribute {key!r}")
+        for key in ("particles/position", "particles/radius", "bonds/pairs"):
+            if key not in f or not isinstance(f[key], h5py.Dataset):
+                raise SampleError(f"{path}: missing dataset {key!r}")
+        dim = int(a["dim"])
+        if dim not in (2, 3):
+            raise SampleError(f"{path}: dim must be 2 or 3, got {dim}")
+        pos = np.asarray(f["particles/position"][...])
+        if pos.ndim != 2 or pos.shape[1] != dim:
+            raise SampleError(f"{path}: particles/position has shape {pos.shape}, expected (N, {dim})")
+        pores_c = pores_r = None
+        if "pores/center" in f:
+            if "pores/radius" not in f:
+                raise SampleError(f"{path}: pores/center without pores/radius")
+            pores_c, pores_r = f["pores/center"][...], f["pores/radius"][...]
+        try:
+            return Sample(
+                position=pos,
+                radius=f["particles/radius"][...],
+                pairs=f["bonds/pairs"][...],
+                length=np.asarray(a["length"], dtype=np.float64),
+                thickness=float(a["thickness"]),
+                de_density=float(a["de_density"]),
+                material_density=float(a["material_density"]) if "material_density" in a else None,
+                pore_center=pores_c,
+                pore_radius=pores_r,
+            )
+        except SampleError as e:
+            raise SampleError(f"{path}: {e}") from None
+        except (TypeError, ValueError) as e:
+            raise SampleError(f"{path}: malformed sample ({e})") from None
+
+
+def write_sample(sample: Sample, path, overwrite: bool = True) -> Path:
+    """Write `sample` to `path` atomically (never leaves a partial file)."""
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{path} exists (refusing to overwrite)")
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"] = SAMPLE_FORMAT
+        f.attrs["version"] = VERSION
+        f.attrs["dim"] = sample.dim
+        f.attrs["length"] = np.asarray(sample.length, np.float64)
+        f.attrs["thickness"] = sample.thickness
+        f.attrs["de_density"] = sample.de_density
+        if sample.material_density is not None:
+            f.attrs["material_density"] = sample.material_density
+        f.create_dataset("particles/position", data=sample.position.astype(np.float64))
+        f.create_dataset("particles/radius", data=sample.radius.astype(np.float64))
+        f.create_dataset("bonds/pairs", data=sample.pairs.astype(np.int64))
+        if sample.pore_center is not None:
+            f.create_dataset("pores/center", data=sample.pore_center)
+            f.create_dataset("pores/radius", data=sample.pore_radius)
+    return path
+
+
+def _attr_value(v):
+    """HDF5-storable form of a config value (None → "none", dicts → JSON)."""
+    if v is None:
+        return "none"
+    if isinstance(v, (dict, list, tuple)):
+        return json.dumps(v)
+    if isinstance(v, (bool, np.bool_)):
+        return np.bool_(v)
+    return v
+
+
+def write_run(path, attrs: dict, history: dict, snapshots: list | None = None) -> Path:
+    """Write a run file atomically. `history` maps HISTORY_KEYS to (T,) arrays."""
+    missing = [k for k in HISTORY_KEYS if k not in history]
+    if missing:
+        raise ValueError(f"history lacks {missing}")
+    for k, v in history.items():
+        if not np.all(np.isfinite(np.asarray(v))):
+            raise ValueError(f"refusing to write non-finite history/{k}")
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"] = RUN_FORMAT
+        f.attrs["version"] = VERSION
+        for k, v in attrs.items():
+            f.attrs[k] = _attr_value(v)
+        for k, v in history.items():
+            f.create_dataset(f"history/{k}", data=np.asarray(v))
+        for n, snap in enumerate(snapshots or []):
+            for k, v in snap.items():
+                f.create_dataset(f"snapshots/{n:04d}/{k}", data=np.asarray(v))
+    return Path(path)
+
+
+def read_run(path) -> tuple[dict, dict]:
+    """(attrs, history) of a run file."""
+    with h5py.File(path, "r") as f:
+        if _attr_str(f.attrs.get("format", "")) != RUN_FORMAT:
+            raise ValueError(f"{path}: not a {RUN_FORMAT} file")
+        attrs = {k: (_attr_str(v) if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        hist = {k: f[f"history/{k}"][...] for k in f["history"]}
+    return attrs, hist

@@ -1,0 +1,182 @@
+"""The `Sample`: reference geometry of a bonded packing (host side, numpy, SI units).
+
+A sample is what a sample file holds (DESIGN.md §4): DE centres and radii, the bond
+pairs (i < j), the box `length`, the slab `thickness` t = 2 r̄ of the dense sample and the
+DE density ρ_DE. Pores (centres, radii) are kept when present. Everything is validated on
+construction, so no engine code ever sees a malformed sample.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+class SampleError(ValueError):
+    """A sample (file or arrays) that does not describe a valid bonded packing."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Sample:
+    """Reference configuration of a DE packing joined by beams [SI units].
+
+    position: (N, dim) DE centres [m]; radius: (N,) [m]; pairs: (M, 2) int64 bond ends,
+    i < j; length: (dim,) box size of the (dense) sample [m]; thickness: slab thickness
+    t [m] (2D); de_density: ρ_DE [kg/m³]; material_density: the macroscopic density ρ of
+    the dense material ρ_DE was derived from [kg/m³] (None when unknown).
+    """
+
+    position: np.ndarray
+    radius: np.ndarray
+    pairs: np.ndarray
+    length: np.ndarray
+    thickness: float
+    de_density: float
+    material_density: float | None = None
+    pore_center: np.ndarray | None = None
+    pore_radius: np.ndarray | None = None
+
+    def __post_init__(self):
+        pos = np.asarray(self.position, dtype=np.float64)
+        rad = np.asarray(self.radius, dtype=np.float64)
+        pairs = np.asarray(self.pairs)
+        length = np.atleast_1d(np.asarray(self.length, dtype=np.float64))
+        object.__setattr__(self, "position", pos)
+        object.__setattr__(self, "radius", rad)
+        object.__setattr__(self, "length", length)
+        if pairs.size == 0:
+            pairs = pairs.reshape(0, 2)
+        if not np.issubdtype(pairs.dtype, np.integer):
+            ok = np.issubdtype(pairs.dtype, np.floating) and np.all(np.isfinite(pairs)) and np.all(pairs == np.round(pairs))
+            if not ok:
+                raise SampleError(f"bonds/pairs must hold integer particle indices, got dtype {pairs.dtype}")
+        object.__setattr__(self, "pairs", pairs.astype(np.int64))
+        object.__setattr__(self, "thickness", float(self.thickness))
+        object.__setattr__(self, "de_density", float(self.de_density))
+        if self.material_density is not None:
+            object.__setattr__(self, "material_density", float(self.material_density))
+        if self.pore_center is not None:
+            object.__setattr__(self, "pore_center", np.asarray(self.pore_center, np.float64).reshape(-1, self.dim))
+            object.__setattr__(self, "pore_radius", np.asarray(self.pore_radius, np.float64).reshape(-1))
+        validate(self)
+
+    @property
+    def dim(self) -> int:
+        return int(self.position.shape[1]) if self.position.ndim == 2 else 0
+
+    @property
+    def n_particles(self) -> int:
+        return int(self.position.shape[0])
+
+    @property
+    def n_bonds(self) -> int:
+        return int(self.pairs.shape[0])
+
+    @property
+    def mean_radius(self) -> float:
+        """r̄ of the dense sample, t/2 (DESIGN §2: t = 2 r̄) [m]."""
+        return 0.5 * self.thickness
+
+    @property
+    def volume(self) -> float:
+        """Macroscopic volume V = t · L_x · L_y (2D) [m³]."""
+        if self.dim == 2:
+            return float(self.thickness * self.length[0] * self.length[1])
+        return float(np.prod(self.length))
+
+    @property
+    def de_volume(self) -> np.ndarray:
+        """Sphere volumes (4/3)π r³ [m³]."""
+        return 4.0 / 3.0 * np.pi * self.radius**3
+
+    @property
+    def density(self) -> float:
+        """Macroscopic density ρ = ρ_DE · V_DE_tot / V of this sample [kg/m³]."""
+        return float(self.de_density * self.de_volume.sum() / self.volume)
+
+    def void_fraction(self) -> float:
+        """f = 1 − ρ_p/ρ against the dense material density (eq. 11); 0 when unknown."""
+        if self.material_density is None:
+            return 0.0
+        return 1.0 - self.density / self.material_density
+
+    def extent(self) -> np.ndarray:
+        """Extent from the particles, max(x0 + r) − min(x0 − r) per axis [m] (DESIGN §3)."""
+        r = self.radius[:, None]
+        return (self.position + r).max(0) - (self.position - r).min(0)
+
+    def bonds_per_de(self) -> float:
+        return 2.0 * self.n_bonds / max(self.n_particles, 1)
+
+
+def _fail(msg: str):
+    raise SampleError(msg)
+
+
+def validate(s: Sample) -> None:
+    """Refuse anything that is not a valid bonded packing, naming the problem."""
+    pos, rad, pairs = s.position, s.radius, s.pairs
+    if pos.ndim != 2 or pos.shape[1] not in (2, 3):
+        _fail(f"particles/position must have shape (N, 2) or (N, 3), got {pos.shape}")
+    n = pos.shape[0]
+    if n == 0:
+        _fail("the sample has no particles")
+    if rad.shape != (n,):
+        _fail(f"particles/radius must have shape ({n},), got {rad.shape}")
+    if not np.all(np.isfinite(pos)):
+        _fail(f"particles/position holds {np.count_nonzero(~np.isfinite(pos))} non-finite values (NaN or inf)")
+    if not np.all(np.isfinite(rad)):
+        _fail(f"particles/radius holds {np.count_nonzero(~np.isfinite(rad))} non-finite values (NaN or inf)")
+    if np.any(rad <= 0):
+        bad = np.flatnonzero(rad <= 0)
+        _fail(f"particles/radius must be positive: {bad.size} radii are <= 0 (first at particle {bad[0]}: {rad[bad[0]]:g} m)")
+    if s.length.shape != (pos.shape[1],):
+        _fail(f"attribute 'length' must have {pos.shape[1]} entries, got shape {s.length.shape}")
+    if not np.all(np.isfinite(s.length)) or np.any(s.length <= 0):
+        _fail(f"attribute 'length' must be positive and finite, got {s.length.tolist()}")
+    for name in ("thickness", "de_density"):
+        v = getattr(s, name)
+        if not np.isfinite(v) or v <= 0:
+            _fail(f"attribute '{name}' must be positive and finite, got {v!r}")
+    if s.material_density is not None and (not np.isfinite(s.material_density) or s.material_density <= 0):
+        _fail(f"attribute 'material_density' must be positive and finite, got {s.material_density!r}")
+    if pairs.ndim != 2 or pairs.shape[1] != 2:
+        _fail(f"bonds/pairs must have shape (M, 2), got {pairs.shape}")
+    if pairs.shape[0] == 0:
+        _fail("the sample has no bonds")
+    if pairs.min() < 0 or pairs.max() >= n:
+        k = int(np.flatnonzero((pairs < 0).any(1) | (pairs >= n).any(1))[0])
+        _fail(f"bond {k} refers to particle {pairs[k].tolist()}, out of range for {n} particles")
+    self_bonds = np.flatnonzero(pairs[:, 0] == pairs[:, 1])
+    if self_bonds.size:
+        _fail(f"bond {self_bonds[0]} joins particle {pairs[self_bonds[0], 0]} to itself ({self_bonds.size} self bonds)")
+    if np.any(pairs[:, 0] > pairs[:, 1]):
+        k = int(np.flatnonzero(pairs[:, 0] > pairs[:, 1])[0])
+        _fail(f"bonds/pairs must have i < j: bond {k} is {pairs[k].tolist()}")
+    key = pairs[:, 0] * n + pairs[:, 1]
+    uniq, first, counts = np.unique(key, return_index=True, return_counts=True)
+    if np.any(counts > 1):
+        k = int(np.flatnonzero(counts > 1)[0])
+        _fail(f"bond {pairs[first[k]].tolist()} appears {counts[k]} times (duplicate bonds)")
+    lengths = np.linalg.norm(pos[pairs[:, 1]] - pos[pairs[:, 0]], axis=1)
+    tiny = np.flatnonzero(lengths <= 1e-9 * rad.mean())
+    if tiny.size:
+        _fail(f"bond {tiny[0]} {pairs[tiny[0]].tolist()} has zero length ({tiny.size} zero-length bonds)")
+    if s.pore_center is not None:
+        pc, pr = s.pore_center, s.pore_radius
+        if pr is None or pc.shape[0] != pr.shape[0]:
+            _fail("pores/center and pores/radius must have the same number of rows")
+        if not (np.all(np.isfinite(pc)) and np.all(np.isfinite(pr)) and np.all(pr > 0)):
+            _fail("pores/center and pores/radius must be finite with positive radii")
+
+
+def bond_lengths(s: Sample) -> np.ndarray:
+    """Reference bond lengths L0 [m]."""
+    return np.linalg.norm(s.position[s.pairs[:, 1]] - s.position[s.pairs[:, 0]], axis=1)
+
+
+def de_density_for(material_density: float, position, radius, length, thickness) -> float:
+    """ρ_DE = ρ V / V_DE_tot (eq. 9) for a dense sample [kg/m³]."""
+    v = float(thickness * np.prod(length)) if len(length) == 2 else float(np.prod(length))
+    return float(material_density * v / (4.0 / 3.0 * np.pi * np.sum(np.asarray(radius) ** 3)))
