@@ -1,0 +1,287 @@
+"""Dense random packings of polydisperse disks, bonded into a cohesive beam network.
+
+Algorithm (longchamp2025 §4.1, our own implementation):
+
+1. Radii r_i = r̄ (1 + s u_i), u_i uniform in [−1, 1] drawn in antithetic pairs (u, −u),
+   so the mean radius is exactly r̄ and every radius lies within ±s r̄ (s = 0.125: the
+   polydispersity keeps the packing amorphous).
+2. Packing in the doubly periodic box L_x × L_y itself (no walls, so no wall layering, and
+   the cell tiles seamlessly): N disks at random positions, the harmonic soft-contact
+   energy U = Σ_contacts ½ (r_i + r_j − d_ij)² minimised with FIRE (Bitzek et al. 2006).
+   At fixed box and radii, the packing fraction φ = Σπr²/(L_x L_y) sets the mean contact
+   number z = 2·#{d_ij < r_i + r_j}/N; N is corrected (removing or inserting antithetic
+   pairs of disks, then relaxing again) until z is within `tol` of the target.
+3. Bonds: the contact distance is grown, i.e. the pairs with the smallest
+   q_ij = d_ij / (r_i + r_j) are bonded until 2M/N reaches the target (pairs with
+   q ≤ q*, q* ≥ 1, so every contact is bonded). DEs left without a bond are removed.
+
+The FIRE loop runs in JAX (4× faster than numpy on CPU, measured: bench/generate.py); the
+rest is numpy/scipy on the host. Everything is seeded: same arguments → identical arrays.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.spatial import cKDTree
+
+from jaxdem.sample.base import Sample, SampleError, de_density_for
+
+SKIN = 0.5  # neighbour-list skin [r̄]
+DX_MAX = 0.1  # largest FIRE step of one disk [r̄]
+FTOL = 1e-4  # FIRE stops when the rms force < FTOL [k r̄]; contact forces are ~1e-2
+
+
+def _phi_guess(z: float) -> float:
+    """Packing fraction giving mean contact number z (fit of our FIRE protocol, s = 0.125)."""
+    return 0.8479 + ((z - 3.85) / 4.8) ** 2
+
+
+def _dz_dphi(z: float) -> float:
+    return 4.8**2 / (2.0 * max(z - 3.85, 0.3))
+
+
+@jax.jit
+def _fire(x, v, dt, alpha, npos, r, box, pi, pj, pmask, ftol, max_steps):
+    """FIRE (unit masses, unit stiffness) until converged, a rebuild is due, or max_steps."""
+    xref = x
+
+    def force(x):
+        d = x[pj] - x[pi]
+        d = d - box * jnp.round(d / box)  # minimum image
+        dist = jnp.sqrt(jnp.maximum((d * d).sum(1), 1e-30))
+        ov = jnp.where(pmask, r[pi] + r[pj] - dist, 0.0)
+        fv = d * (jnp.maximum(ov, 0.0) / dist)[:, None]  # force on j
+        n = x.shape[0]
+        return jax.ops.segment_sum(fv, pj, n) - jax.ops.segment_sum(fv, pi, n)
+
+    def cond(c):
+        it, x, v, f, dt, alpha, npos = c
+        moved = jnp.sqrt(jnp.max(((x - xref) ** 2).sum(1)))
+        frms = jnp.sqrt((f * f).sum() / jnp.maximum((r > 0).sum(), 1))
+        return (it < max_steps) & (frms >= ftol) & (moved < 0.5 * SKIN)
+
+    def body(c):
+        it, x, v, f, dt, alpha, npos = c
+        p = (f * v).sum()
+        vn, fn = jnp.sqrt((v * v).sum()), jnp.sqrt((f * f).sum())
+        up = p > 0
+        x = jnp.where(up, x, x - 0.5 * dt * v)  # uphill: half step back, stop (FIRE 2.0)
+        v = jnp.where(up, (1 - alpha) * v + alpha * f * (vn / jnp.maximum(fn, 1e-300)), 0.0)
+        grow = up & (npos >= 5)
+        dt = jnp.where(up, jnp.where(grow, jnp.minimum(dt * 1.1, 1.0), dt), jnp.maximum(0.5 * dt, 0.02))
+        alpha = jnp.where(up, jnp.where(grow, alpha * 0.99, alpha), 0.1)
+        npos = jnp.where(up, npos + 1, 0)
+        v = v + dt * f
+        dx = dt * v  # at most DX_MAX per step: tames the huge overlaps of the random start
+        dmax = jnp.sqrt(jnp.max((dx * dx).sum(1)))
+        x = x + dx * jnp.minimum(1.0, DX_MAX / jnp.maximum(dmax, 1e-300))
+        return it + 1, x, v, force(x), dt, alpha, npos
+
+    c = (0, x, v, force(x), dt, alpha, npos)
+    it, x, v, f, dt, alpha, npos = jax.lax.while_loop(cond, body, c)
+    frms = jnp.sqrt((f * f).sum() / jnp.maximum((r > 0).sum(), 1))
+    return x, v, dt, alpha, npos, it, frms
+
+
+def _bucket(n: int, q: int) -> int:
+    return q * (-(-int(n * 1.05) // q) + 1)
+
+
+def relax(x, r, box, max_steps=5000, ftol=FTOL):
+    """Minimise the soft-contact energy in a periodic box (reduced units) → (x, steps, frms)."""
+    n = x.shape[0]
+    npad = _bucket(n, 512)  # padded disks have r = 0 and no pairs: shapes change rarely
+    xs = np.zeros((npad, 2)); xs[:n] = x
+    rs = np.zeros(npad); rs[:n] = r
+    v = jnp.zeros((npad, 2)); dt, alpha, npos = 0.1, 0.1, 0
+    steps, frms, cutoff = 0, np.inf, 2.0 * r.max() + SKIN
+    while steps < max_steps and frms >= ftol:
+        xs[:n] = np.mod(xs[:n], box)
+        p = cKDTree(xs[:n], boxsize=box).query_pairs(cutoff, output_type="ndarray")
+        p = p[np.lexsort((p[:, 1], p[:, 0]))]
+        cap = _bucket(len(p), 8192)
+        pi = np.zeros(cap, np.int64); pj = np.zeros(cap, np.int64); pm = np.zeros(cap, bool)
+        pi[:len(p)], pj[:len(p)], pm[:len(p)] = p[:, 0], p[:, 1], True
+        out = _fire(jnp.asarray(xs), v, dt, alpha, npos, jnp.asarray(rs), jnp.asarray(box),
+                    jnp.asarray(pi), jnp.asarray(pj), jnp.asarray(pm), ftol, max_steps - steps)
+        xj, v, dt, alpha, npos, it, frms = out
+        xs = np.array(xj); steps += int(it); frms = float(frms)
+    return np.mod(xs[:n], box), steps, frms
+
+
+def neighbour_pairs(x, r, cutoff_ratio, box=None):
+    """Pairs (i < j, sorted) with q = d/(r_i + r_j) ≤ cutoff_ratio, and their q.
+
+    box: periodic box [same units as x] or None (open boundaries).
+    """
+    cutoff = 2.0 * r.max() * cutoff_ratio
+    tree = cKDTree(x, boxsize=box) if box is not None else cKDTree(x)
+    p = tree.query_pairs(cutoff, output_type="ndarray").reshape(-1, 2)
+    p = np.sort(p, axis=1)
+    p = p[np.lexsort((p[:, 1], p[:, 0]))]
+    d = x[p[:, 1]] - x[p[:, 0]]
+    if box is not None:
+        d = d - box * np.round(d / box)
+    q = np.linalg.norm(d, axis=1) / (r[p[:, 0]] + r[p[:, 1]])
+    keep = q <= cutoff_ratio
+    return p[keep], q[keep]
+
+
+def contact_stats(x, r, box):
+    """Mean contact number with and without rattlers (< 3 contacts, removed iteratively)."""
+    p, _ = neighbour_pairs(x, r, 1.0, box)
+    n = len(r)
+    alive = np.ones(n, bool)
+    while True:
+        ok = alive[p[:, 0]] & alive[p[:, 1]]
+        deg = np.bincount(p[ok].ravel(), minlength=n)
+        drop = alive & (deg < 3)
+        if not drop.any():
+            break
+        alive &= ~drop
+    return 2.0 * len(p) / n, (2.0 * ok.sum() / max(alive.sum(), 1)), int(n - alive.sum())
+
+
+def _insert_pairs(x, r, u, box, k, rng, r_scale):
+    """Add k antithetic pairs of disks at the emptiest of many random candidate points."""
+    uu = rng.uniform(-1.0, 1.0, k)
+    new_u = np.concatenate([uu, -uu])
+    cand = rng.uniform(0.0, 1.0, (40 * len(new_u), 2)) * box
+    dist, idx = cKDTree(x, boxsize=box).query(cand, k=4)
+    clearance = (dist - r[idx]).min(1)
+    chosen = []
+    for c in np.argsort(-clearance, kind="stable"):
+        if all(np.linalg.norm((cand[c] - cand[o] + box / 2) % box - box / 2) > 2.0 for o in chosen):
+            chosen.append(c)
+            if len(chosen) == len(new_u):
+                break
+    return (np.concatenate([x, cand[chosen]]), np.concatenate([r, 1.0 + r_scale * new_u]),
+            np.concatenate([u, new_u]))
+
+
+def _remove_pairs(x, r, u, k, rng):
+    """Remove k antithetic pairs (u, −u) picked at random, keeping the mean radius exact."""
+    order = np.argsort(u, kind="stable")  # u sorted: partner of order[a] is order[-1-a]
+    h = len(u) // 2
+    pick = rng.choice(h, size=min(k, h - 1), replace=False)
+    gone = np.concatenate([order[pick], order[len(u) - 1 - pick]])
+    keep = np.setdiff1d(np.arange(len(u)), gone)
+    return x[keep], r[keep], u[keep]
+
+
+def _bond(x, r, box, target, periodic):
+    """Bonds with q ≤ q* such that 2M/N' = target over the N' bonded DEs."""
+    p, q = neighbour_pairs(x, r, 2.0, box if periodic else None)
+    order = np.argsort(q, kind="stable")
+    n_bonded = len(r)
+    for _ in range(10):
+        m = int(round(target * n_bonded / 2.0))
+        if m > len(p):
+            raise SampleError(f"cannot reach {target} bonds per DE: only {2 * len(p) / len(r):.2f} "
+                              "are within 2 × the contact distance")
+        sel = np.sort(order[:m])
+        deg = np.bincount(p[sel].ravel(), minlength=len(r))
+        if (deg > 0).sum() == n_bonded:
+            break
+        n_bonded = int((deg > 0).sum())
+    return p[sel], float(q[order[m - 1]]), deg > 0
+
+
+def _check(length, mean_radius, radius_spread, contacts, bonds_per_de, density):
+    length = np.broadcast_to(np.asarray(length, np.float64), (2,)).copy()
+    if not np.all(np.isfinite(length)) or np.any(length <= 0):
+        raise SampleError(f"length must be positive, got {length.tolist()} m")
+    if not np.isfinite(mean_radius) or mean_radius <= 0:
+        raise SampleError(f"mean_radius must be positive, got {mean_radius!r} m")
+    if np.any(length < 20 * mean_radius):
+        raise SampleError(f"the box {length.tolist()} m must be at least 10 mean DE diameters "
+                          f"({20 * mean_radius:g} m) wide")
+    if not 0.0 <= radius_spread <= 0.5:
+        raise SampleError(f"radius_spread must be within [0, 0.5], got {radius_spread!r}")
+    if not 4.0 <= contacts <= 5.5:
+        raise SampleError(f"contacts must be within [4, 5.5] for a jammed random packing, got {contacts!r}")
+    if not contacts <= bonds_per_de <= 9.0:
+        raise SampleError(f"bonds_per_de must be within [contacts={contacts}, 9] (bonds are grown "
+                          f"from the contacts), got {bonds_per_de!r}")
+    if not np.isfinite(density) or density <= 0:
+        raise SampleError(f"density must be positive, got {density!r} kg/m³")
+    return length
+
+
+def dense_with_report(length, mean_radius, radius_spread=0.125, contacts=4.5, bonds_per_de=6.1,
+                      seed=0, density=6060.0, periodic=False, tol=0.02, max_rounds=8):
+    """Dense random bonded packing and a report of its statistics.
+
+    length: box side(s) L_x, L_y [m] (scalar: square); mean_radius: r̄ [m]; radius_spread:
+    s, radii uniform in r̄ (1 ± s) [-]; contacts: target mean contact number [-];
+    bonds_per_de: target 2M/N [-]; seed: RNG seed; density: ρ of the dense material
+    [kg/m³]; periodic: bond rule and unbonded-DE removal over the periodic material (the
+    cell's bonds across its own boundary are left out of `pairs`, `replicate` restores
+    them), else over the open cell; tol: accepted |z − contacts| [-].
+    Returns (Sample, dict) with packing_fraction, contacts, contacts_no_rattlers,
+    rattlers, bonds_per_de, bond_ratio (q*), removed_unbonded, n_particles, rounds, steps.
+    """
+    length = _check(length, mean_radius, radius_spread, contacts, bonds_per_de, density)
+    rng = np.random.default_rng(seed)
+    box = length / mean_radius  # reduced units: r̄ = 1
+    r2 = 1.0 + radius_spread**2 / 3.0  # <r²>/r̄² of the uniform distribution
+    n = int(round(_phi_guess(contacts) * box.prod() / (np.pi * r2)))
+    half = rng.uniform(-1.0, 1.0, n // 2)
+    u = np.concatenate([half, -half, np.zeros(n % 2)])
+    u = u[rng.permutation(n)]
+    r = 1.0 + radius_spread * u
+    x = rng.uniform(0.0, 1.0, (n, 2)) * box
+    x, steps, _ = relax(x, r, box)
+    best = None
+    for rounds in range(1, max_rounds + 1):
+        z, z_nr, rattlers = contact_stats(x, r, box)
+        if best is None or abs(z - contacts) < abs(best[0] - contacts):
+            best = (z, z_nr, rattlers, x, r, u)
+        if abs(z - contacts) <= tol:
+            break
+        phi = np.pi * (r**2).sum() / box.prod()
+        k = int(round(0.5 * (contacts - z) / _dz_dphi(z) * len(r) / phi))
+        if k == 0:
+            break
+        if k > 0:
+            x, r, u = _insert_pairs(x, r, u, box, k, rng, radius_spread)
+        else:
+            x, r, u = _remove_pairs(x, r, u, -k, rng)
+        x, s, _ = relax(x, r, box, max_steps=3000)
+        steps += s
+    z, z_nr, rattlers, x, r, u = best
+    if abs(z - contacts) > 0.05:
+        raise SampleError(f"packing reached {z:.3f} contacts per DE, not {contacts} ± 0.05")
+    phi = float(np.pi * (r**2).sum() / box.prod())
+    # spatial order (rows of 4 r̄, then x): neighbours close in memory for the engine
+    o = np.lexsort((x[:, 0], np.floor(x[:, 1] / 4.0)))
+    x, r = x[o], r[o]
+    pairs, q_star, bonded = _bond(x, r, box, bonds_per_de, periodic)
+    keep = np.flatnonzero(bonded)
+    remap = np.full(len(r), -1); remap[keep] = np.arange(len(keep))
+    pairs = remap[pairs]
+    n_periodic_bonds = len(pairs)
+    if periodic:  # the cell keeps only bonds that do not cross its boundary
+        d = x[keep][pairs[:, 1]] - x[keep][pairs[:, 0]]
+        pairs = pairs[np.all(np.abs(d) < 0.5 * box, axis=1)]
+    pos = np.minimum(x[keep] * mean_radius, np.nextafter(length, 0))
+    rad = r[keep] * mean_radius
+    t = 2.0 * mean_radius
+    sample = Sample(position=pos, radius=rad, pairs=pairs, length=length, thickness=t,
+                    de_density=de_density_for(density, pos, rad, length, t), material_density=density)
+    report = dict(n_particles=sample.n_particles, n_bonds=sample.n_bonds,
+                  bonds_per_de=2.0 * n_periodic_bonds / len(keep), cell_bonds_per_de=sample.bonds_per_de(),
+                  contacts=float(z), contacts_no_rattlers=float(z_nr), rattlers=rattlers,
+                  packing_fraction=phi, bond_ratio=q_star, removed_unbonded=int(len(r) - len(keep)),
+                  mean_radius_error=float(rad.mean() / mean_radius - 1.0), periodic=bool(periodic),
+                  rounds=rounds, fire_steps=int(steps), seed=int(seed))
+    return sample, report
+
+
+def dense(length, mean_radius, radius_spread=0.125, contacts=4.5, bonds_per_de=6.1, seed=0,
+          density=6060.0, periodic=False) -> Sample:
+    """Dense random bonded packing (see `dense_with_report` for the arguments) [SI units]."""
+    return dense_with_report(length, mean_radius, radius_spread, contacts, bonds_per_de, seed,
+                             density, periodic)[0]
