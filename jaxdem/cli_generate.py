@@ -1,0 +1,143 @@
+"""`jaxdem generate dense|porous|replicate` and `jaxdem plot sample` (argparse parts).
+
+`add_generate_parser(subparsers)` and `add_plot_sample_parser(plot_subparsers)` add the
+commands; each handler takes the argparse namespace, prints a one-line summary (and with
+--json one JSON object on the last stdout line), returns an exit code, and raises
+SampleError/ValueError on bad input. Files are written atomically after the sample is
+complete, so a failing command never touches an existing --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from jaxdem.io import read_sample, write_sample
+from jaxdem.sample.base import Sample, SampleError
+
+
+def summary(sample: Sample) -> dict:
+    """Plain-number description of a sample (JSON-ready)."""
+    return dict(n_particles=sample.n_particles, n_bonds=sample.n_bonds,
+                bonds_per_de=sample.bonds_per_de(), void_fraction=sample.void_fraction(),
+                density=sample.density, de_density=sample.de_density, length=sample.length.tolist(),
+                mean_radius=sample.mean_radius,
+                n_pores=0 if sample.pore_radius is None else int(sample.pore_radius.size))
+
+
+def _finish(args, kind: str, sample: Sample, extra: dict) -> int:
+    write_sample(sample, args.out)
+    info = {"command": f"generate {kind}", "out": str(args.out), **summary(sample), **extra}
+    line = (f"{kind}: {sample.n_particles} DE, {sample.n_bonds} bonds, {sample.bonds_per_de():.3f} bonds/DE, "
+            f"void fraction {100 * sample.void_fraction():.2f} %")
+    if "contacts" in extra:
+        line += f", contacts {extra['contacts']:.3f}, packing fraction {extra['packing_fraction']:.4f}"
+    if info["n_pores"]:
+        line += f", {info['n_pores']} pores"
+    print(f"{line} -> {args.out}")
+    if args.json:
+        print(json.dumps(info))
+    return 0
+
+
+def _dense(args) -> int:
+    from jaxdem.sample.dense import dense_with_report
+
+    if len(args.length) not in (1, 2):
+        raise ValueError(f"--length takes one or two values (L or Lx Ly), got {len(args.length)}")
+    sample, report = dense_with_report(args.length if len(args.length) == 2 else args.length[0],
+                                       args.mean_radius, args.radius_spread, args.contacts,
+                                       args.bonds_per_de, args.seed, args.density, args.periodic)
+    return _finish(args, "dense", sample, {k: v for k, v in report.items() if k not in ("n_particles", "n_bonds")})
+
+
+def parse_pore(text: str) -> tuple[float, float]:
+    """'R:F' → (pore radius [m], void fraction target [-])."""
+    try:
+        r, f = text.split(":")
+        return float(r), float(f)
+    except ValueError:
+        raise ValueError(f"--pore expects RADIUS:FRACTION (e.g. 0.025e-6:0.10), got {text!r}") from None
+
+
+def _porous(args) -> int:
+    from jaxdem.sample.pores import STUDY_POPULATIONS, carve_pores_with_report
+
+    pops = [parse_pore(p) for p in args.pore] if args.pore else STUDY_POPULATIONS
+    sample, report = carve_pores_with_report(read_sample(args.dense), pops, allow_open=not args.closed,
+                                             seed=args.seed, periodic=args.periodic)
+    extra = {k: report[k] for k in ("pore_radii", "removed_in_pores", "removed_unbonded", "periodic", "seed")}
+    return _finish(args, "porous", sample, extra | {"pores_per_population": report["n_pores"]})
+
+
+def _replicate(args) -> int:
+    from jaxdem.sample.replicate import replicate
+
+    return _finish(args, "replicate", replicate(read_sample(args.cell), args.nx, args.ny),
+                   {"nx": args.nx, "ny": args.ny})
+
+
+def _common(p):
+    p.add_argument("--out", "-o", required=True, help="sample file to write (HDF5)")
+    p.add_argument("--json", action="store_true", help="print a JSON object as the last line")
+
+
+def add_generate_parser(subparsers) -> argparse.ArgumentParser:
+    """Add `generate {dense,porous,replicate}` to an argparse subparsers object."""
+    gen = subparsers.add_parser("generate", help="build sample files")
+    sub = gen.add_subparsers(dest="generate_command", required=True)
+    d = sub.add_parser("dense", help="dense random bonded packing")
+    d.add_argument("--length", type=float, nargs="+", required=True, help="box side(s) L or Lx Ly [m]")
+    d.add_argument("--mean-radius", type=float, required=True, help="mean DE radius [m]")
+    d.add_argument("--radius-spread", type=float, default=0.125, help="radii uniform within ±spread·mean [-]")
+    d.add_argument("--contacts", type=float, default=4.5, help="target mean contact number [-]")
+    d.add_argument("--bonds-per-de", type=float, default=6.1, help="target bonds per DE 2M/N [-]")
+    d.add_argument("--density", type=float, default=6060.0, help="density of the dense material [kg/m³]")
+    d.add_argument("--periodic", action="store_true", help="bond rule over the periodic cell (for replicate)")
+    d.add_argument("--seed", type=int, default=0)
+    _common(d)
+    d.set_defaults(func=_dense)
+    p = sub.add_parser("porous", help="carve pores into a dense sample")
+    p.add_argument("dense", help="dense sample file")
+    p.add_argument("--pore", action="append", metavar="R:F",
+                   help="population: pore radius [m] and void fraction target [-], repeatable, in "
+                        "order (default: the study's 0.075e-6:0.055 then 0.025e-6:0.10)")
+    p.add_argument("--closed", action="store_true", help="keep pores entirely inside the box")
+    p.add_argument("--periodic", action="store_true", help="periodic cell: pores wrap around the box")
+    p.add_argument("--seed", type=int, default=0)
+    _common(p)
+    p.set_defaults(func=_porous)
+    r = sub.add_parser("replicate", help="tile a cell nx × ny, bonded across the joins")
+    r.add_argument("cell", help="cell sample file")
+    r.add_argument("--nx", type=int, required=True)
+    r.add_argument("--ny", type=int, default=1)
+    _common(r)
+    r.set_defaults(func=_replicate)
+    return gen
+
+
+def _plot(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from jaxdem.plotting import plot_sample
+
+    sample = read_sample(args.sample)
+    ax = plot_sample(sample, beams=not args.no_beams)
+    ax.get_figure().savefig(args.output, dpi=args.dpi, bbox_inches="tight")
+    plt.close(ax.get_figure())
+    print(f"plot: {sample.n_particles} DE, {sample.n_bonds} beams -> {args.output}")
+    return 0
+
+
+def add_plot_sample_parser(plot_subparsers) -> argparse.ArgumentParser:
+    """Add `sample` to the subparsers of `jaxdem plot`."""
+    p = plot_subparsers.add_parser("sample", help="figure of a sample (DE, beams, pores)")
+    p.add_argument("sample", help="sample file")
+    p.add_argument("-o", "--output", required=True, help="image file (png, pdf, svg)")
+    p.add_argument("--dpi", type=int, default=200)
+    p.add_argument("--no-beams", action="store_true")
+    p.set_defaults(func=_plot)
+    return p
