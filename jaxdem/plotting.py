@@ -33,9 +33,9 @@ def plot_sample(sample, ax=None, *, beams=True, pores=True, de_color=DE_COLOR, b
                                         offset_transform=ax.transData, facecolors=de_color,
                                         edgecolors="none", alpha=0.55, zorder=1))
     if beams and sample.n_bonds:
-        if beam_width is None:  # about the beam radius ratio 0.3 × DE at the figure's scale
+        if beam_width is None:  # half the beam diameter (0.3 d) at the figure scale: DEs stay visible
             width_pts = ax.get_figure().get_size_inches()[0] * 72
-            beam_width = max(0.05, 0.3 * float(np.mean(d)) / (sample.length[0] / units) * width_pts)
+            beam_width = max(0.05, 0.15 * float(np.mean(d)) / (sample.length[0] / units) * width_pts)
         seg = x[sample.pairs]  # (M, 2, 2)
         ax.add_collection(LineCollection(seg, colors=beam_color, linewidths=beam_width, zorder=2))
     if pores and sample.pore_center is not None:
