@@ -1,0 +1,68 @@
+"""Sample generation time vs size: dense packing (and pores) at the study's r̄ = 3.3 nm.
+
+For each target N the square box is sized from the packing fraction (~0.866 at 4.5
+contacts), the dense sample is generated with `dense_with_report` and pores are carved
+with the study's populations scaled to the box (kept ≥ 5 DE diameters wide). Prints one
+row per N and the command that reproduces the table.
+
+    python bench/generate.py [--max-n 100000] [--seed 0] [--periodic]
+"""
+
+import argparse
+import math
+import platform
+import sys
+import time
+
+import jax
+
+from jaxdem.sample.dense import dense_with_report
+from jaxdem.sample.pores import carve_pores_with_report
+
+MEAN_RADIUS = 3.3e-9  # [m]
+SIZES = (1_000, 5_000, 26_000, 100_000)
+
+
+def box_for(n: int, phi: float = 0.866, spread: float = 0.125) -> float:
+    """Square box side holding about n DEs at packing fraction phi [m]."""
+    return math.sqrt(n * math.pi * MEAN_RADIUS**2 * (1 + spread**2 / 3) / phi)
+
+
+def pores_for(length: float):
+    """The study's populations (1 µm box) scaled to `length`, at least 5 DE diameters wide."""
+    k = length / 1e-6
+    rmin = 5 * MEAN_RADIUS * 1.01
+    return ((max(0.075e-6 * k, 2 * rmin), 0.055), (max(0.025e-6 * k, rmin), 0.10))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="sample generation time vs number of DE")
+    ap.add_argument("--max-n", type=int, default=100_000, help="largest target N to run")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--periodic", action="store_true")
+    args = ap.parse_args(argv)
+    print(f"# {platform.processor() or platform.machine()}, {jax.device_count()} JAX device(s) "
+          f"({jax.default_backend()}), python {platform.python_version()}, jax {jax.__version__}")
+    dense_with_report(box_for(300), MEAN_RADIUS, seed=args.seed)  # compile the FIRE kernel once
+    hdr = (f"{'N target':>8} {'N':>7} {'L [µm]':>7} {'t_dense [s]':>11} {'contacts':>8} {'no ratt.':>8} "
+           f"{'phi':>6} {'bonds/DE':>8} {'steps':>6} {'rounds':>6} {'t_pores [s]':>11} {'N porous':>8} {'f [%]':>6}")
+    print(hdr)
+    for n in SIZES:
+        if n > args.max_n:
+            continue
+        L = box_for(n)
+        t0 = time.perf_counter()
+        s, rep = dense_with_report(L, MEAN_RADIUS, seed=args.seed, periodic=args.periodic)
+        t1 = time.perf_counter()
+        p, _ = carve_pores_with_report(s, pores_for(L), seed=args.seed, periodic=args.periodic)
+        t2 = time.perf_counter()
+        print(f"{n:>8} {s.n_particles:>7} {L * 1e6:>7.3f} {t1 - t0:>11.2f} {rep['contacts']:>8.3f} "
+              f"{rep['contacts_no_rattlers']:>8.3f} {rep['packing_fraction']:>6.4f} {rep['bonds_per_de']:>8.3f} "
+              f"{rep['fire_steps']:>6} {rep['rounds']:>6} {t2 - t1:>11.3f} {p.n_particles:>8} "
+              f"{100 * p.void_fraction():>6.2f}", flush=True)
+    print("# reproduce: python bench/generate.py " + " ".join(sys.argv[1:] if argv is None else argv))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
