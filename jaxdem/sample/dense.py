@@ -66,13 +66,13 @@ def _fire(x, v, dt, alpha, npos, r, box, pi, pj, pmask, ftol, max_steps):
         it, x, v, f, dt, alpha, npos = c
         p = (f * v).sum()
         vn, fn = jnp.sqrt((v * v).sum()), jnp.sqrt((f * f).sum())
-        up = p > 0
-        x = jnp.where(up, x, x - 0.5 * dt * v)  # uphill: half step back, stop (FIRE 2.0)
-        v = jnp.where(up, (1 - alpha) * v + alpha * f * (vn / jnp.maximum(fn, 1e-300)), 0.0)
-        grow = up & (npos >= 5)
-        dt = jnp.where(up, jnp.where(grow, jnp.minimum(dt * 1.1, 1.0), dt), jnp.maximum(0.5 * dt, 0.02))
-        alpha = jnp.where(up, jnp.where(grow, alpha * 0.99, alpha), 0.1)
-        npos = jnp.where(up, npos + 1, 0)
+        down = p > 0  # power F·v > 0: still going downhill
+        x = jnp.where(down, x, x - 0.5 * dt * v)  # uphill: half step back, stop (FIRE 2.0)
+        v = jnp.where(down, (1 - alpha) * v + alpha * f * (vn / jnp.maximum(fn, 1e-300)), 0.0)
+        grow = down & (npos >= 5)
+        dt = jnp.where(down, jnp.where(grow, jnp.minimum(dt * 1.1, 1.0), dt), jnp.maximum(0.5 * dt, 0.02))
+        alpha = jnp.where(down, jnp.where(grow, alpha * 0.99, alpha), 0.1)
+        npos = jnp.where(down, npos + 1, 0)
         v = v + dt * f
         dx = dt * v  # at most DX_MAX per step: tames the huge overlaps of the random start
         dmax = jnp.sqrt(jnp.max((dx * dx).sum(1)))
