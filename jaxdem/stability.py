@@ -1,0 +1,69 @@
+"""Time step: the critical Δt_c of eq. 8 and the refusal of unstable fractions.
+
+Δt_c = min( sqrt(min m / max(E A/L0)), sqrt(min m / max(12 E I/L0³)),
+            sqrt(min J / max(4 E I/L0)) )   (DESIGN §2), Δt = c · Δt_c.
+Eq. 8 is only an estimate (for a triangular lattice at λ = 0.3 the true limit is
+≈ 0.8 Δt_c), so a fraction is checked against the exact explicit limit 2/ω_max of the
+linearised lattice as well, and refused (with both numbers) if it exceeds it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from jaxdem.sample.base import Sample, bond_lengths
+
+DEFAULT_DT_FRACTION = 0.15
+
+
+class TimeStepError(ValueError):
+    """A time step beyond the stability limit."""
+
+
+def critical_dt(sample: Sample, young: float, radius_ratio: float, de_density: float) -> float:
+    """Δt_c of eq. 8 [s]."""
+    rb = radius_ratio * sample.mean_radius
+    A, I = np.pi * rb**2, 0.25 * np.pi * rb**4
+    L0 = bond_lengths(sample)
+    m = de_density * sample.de_volume
+    J = 0.4 * m * sample.radius**2
+    return float(min(np.sqrt(m.min() / np.max(young * A / L0)),
+                     np.sqrt(m.min() / np.max(12 * young * I / L0**3)),
+                     np.sqrt(J.min() / np.max(4 * young * I / L0))))
+
+
+def check_fraction(fraction: float) -> float:
+    if not np.isfinite(fraction) or fraction <= 0:
+        raise TimeStepError(f"dt fraction must be positive, got {fraction!r}")
+    if fraction >= 1.0:
+        raise TimeStepError(f"dt fraction {fraction:g} is >= 1: the time step would exceed the "
+                            "critical time step Δt_c (eq. 8); use a fraction below 1 (default 0.15)")
+    return float(fraction)
+
+
+_OMEGA_CACHE: dict = {}
+
+
+def stability_limit(sample: Sample, young: float, radius_ratio: float, de_density: float) -> float:
+    """Exact explicit limit 2/ω_max [s] of the linearised free lattice (cached: ω_max
+    scales as sqrt(E_B/ρ_DE) for a given geometry and λ)."""
+    from jaxdem.statics import max_frequency
+    key = (sample.n_particles, sample.n_bonds, float(sample.position.sum()),
+           float(sample.radius.sum()), int(sample.pairs.sum()), float(radius_ratio))
+    if key not in _OMEGA_CACHE:
+        _OMEGA_CACHE[key] = max_frequency(sample, 1.0, radius_ratio, 1.0)
+    return 2.0 / (_OMEGA_CACHE[key] * np.sqrt(young / de_density))
+
+
+def time_step(sample: Sample, young: float, radius_ratio: float, de_density: float,
+              fraction: float = DEFAULT_DT_FRACTION) -> tuple[float, float]:
+    """(Δt, Δt_c) [s] for `fraction` of Δt_c; refuses fractions beyond the stability limit."""
+    check_fraction(fraction)
+    dtc = critical_dt(sample, young, radius_ratio, de_density)
+    dt = fraction * dtc
+    limit = stability_limit(sample, young, radius_ratio, de_density)
+    if dt >= limit:
+        raise TimeStepError(
+            f"time step Δt = {dt:.4g} s ({fraction:g} Δt_c, Δt_c = {dtc:.4g} s) exceeds the "
+            f"stability limit 2/ω_max = {limit:.4g} s ({limit / dtc:.3g} Δt_c) of this sample")
+    return dt, dtc

@@ -1,0 +1,185 @@
+"""The dynamic uniaxial tensile test (DESIGN §3) as one call: `tensile_test(sample, ...)`.
+
+It checks the inputs, derives ρ_DE, Δt (refusing unstable fractions) and the equilibrium
+time from a static solve, builds the initial field of the chosen protocol, runs the
+chunked Verlet driver until the sample is broken or a user limit is reached, and returns
+the history with the derived scalars. `write_run_file` stores it (DESIGN §4).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxdem import integrate, io, loading, measure, stability, statics
+from jaxdem.sample.base import Sample
+from jaxdem.state import BeamParams, Params, make_geometry, rest_state
+from jaxdem.units import Units
+
+EQUILIBRIUM_TRANSITS = 4  # n in t_eq = n L_x / C0
+TARGET_RECORDS = 2000  # default history length up to the strain limit
+
+
+@dataclasses.dataclass
+class TensileResult:
+    history: dict  # SI arrays (T,), DESIGN §4 names
+    scalars: dict  # uts, strain_at_uts, ..., wall_time_s
+    config: dict  # every parameter of the run
+    state: integrate.State  # final state (internal units)
+    units: Units
+
+
+def _positive(name, value):
+    v = float(value)
+    if not math.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return v
+
+
+def check_beam(beam: BeamParams) -> BeamParams:
+    _positive("beam Young's modulus", beam.young)
+    _positive("beam radius ratio", beam.radius_ratio)
+    _positive("beam strength", beam.strength)
+    nu = float(beam.poisson)
+    if not (math.isfinite(nu) and -1.0 < nu < 0.5):
+        raise ValueError(f"beam Poisson ratio must lie in (-1, 0.5), got {beam.poisson!r}")
+    return beam
+
+
+def de_density(sample: Sample, density: float | None) -> float:
+    """ρ_DE for a dense-material density ρ (None: the sample's own ρ_DE) [kg/m³]."""
+    if density is None:
+        return sample.de_density
+    rho = _positive("density", density)
+    if sample.material_density is not None:
+        return sample.de_density * rho / sample.material_density
+    return rho * sample.volume / sample.de_volume.sum()  # a foreign file: taken as dense
+
+
+def _stride(n_steps: int) -> int:
+    """A power of two giving about TARGET_RECORDS records (few distinct compilations)."""
+    return 1 << max(0, math.ceil(math.log2(max(1.0, n_steps / TARGET_RECORDS))))
+
+
+def initial_velocity(protocol: str, sample: Sample, units: Units, v_max: float,
+                     static: statics.StaticResult):
+    """(v (N, 2), ω (N,)) of the protocol at t = 0, internal units."""
+    n = sample.n_particles
+    if protocol == "static":
+        return np.zeros((n, 2)), np.zeros(n)
+    if protocol == "linear":
+        return loading.linear_field(sample.position, v_max) / units.velocity, np.zeros(n)
+    if protocol == "quasistatic":  # V_max × the static field per unit X_max displacement
+        delta = static.strain * sample.extent()[0]
+        return (v_max * static.displacement / delta / units.velocity,
+                v_max * static.rotation / delta * units.time)
+    raise ValueError(f"protocol {protocol!r} is not available yet; use static, linear or quasistatic")
+
+
+def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "static",
+                 beam: BeamParams = BeamParams(), density: float | None = None,
+                 breaking: bool = True, max_strain: float | None = None,
+                 max_steps: int | None = None, max_time: float | None = None,
+                 dt_fraction: float = stability.DEFAULT_DT_FRACTION,
+                 precision: str = "float64", record_every: int | None = None,
+                 ramp_time: float | None = None, reduction: str = "segment_sum",
+                 stop_when_broken: bool = True, progress: bool = False) -> TensileResult:
+    """Dynamic uniaxial tension of `sample` along x.
+
+    strain_rate: ε̇ = V_max/L_x [1/s]; protocol: static | linear | quasistatic; beam: beam
+    parameters [SI]; density: macroscopic density of the dense material [kg/m³] (None:
+    the sample's ρ_DE); max_strain: stop at this strain (default 5e-3, 3e-4 without
+    breaking); max_steps / max_time [s]: further limits; dt_fraction: Δt/Δt_c;
+    record_every: steps per history record (default: ≈ 2000 records); ramp_time: the
+    static protocol's rise time [s] (default t_eq).
+    """
+    wall0 = time.perf_counter()
+    loading.check_protocol(protocol)
+    rate = _positive("strain rate", strain_rate)
+    beam = check_beam(beam)
+    rho_de = de_density(sample, density)
+    if max_strain is None:
+        max_strain = 5e-3 if breaking else 3e-4
+    max_strain = _positive("max strain", max_strain)
+    if max_steps is not None and int(max_steps) < 1:
+        raise ValueError(f"max steps must be >= 1, got {max_steps!r}")
+    young, lam = float(beam.young), float(beam.radius_ratio)
+    dt, dtc = stability.time_step(sample, young, lam, rho_de, dt_fraction)
+
+    static = statics.tensile(sample, young, lam)
+    lx = float(sample.extent()[0])
+    rho = rho_de * sample.de_volume.sum() / sample.volume
+    c0 = math.sqrt(static.young / rho)
+    t_eq = EQUILIBRIUM_TRANSITS * lx / c0
+    if ramp_time is None:
+        ramp_time = t_eq if protocol == "static" else 0.0
+    elif protocol != "static" and ramp_time:
+        raise ValueError(f"a velocity ramp applies to the static protocol only, not {protocol!r}")
+    v_max = rate * lx
+
+    t_limit = max_strain / rate + 0.5 * ramp_time
+    if max_time is not None:
+        t_limit = min(t_limit, _positive("max time", max_time))
+    n_limit = math.ceil(t_limit / dt)
+    if max_steps is not None:
+        n_limit = min(n_limit, int(max_steps))
+    stride = int(record_every) if record_every else _stride(n_limit)
+    records = max(1, min(100, math.ceil(n_limit / stride)))
+
+    units = Units.for_sample(sample.mean_radius, sample.de_density)
+    cfg = integrate.Config(units=units, stride=stride, records=records, breaking=breaking,
+                           reduction=reduction, precision=precision)
+    geo = make_geometry(sample, units, cfg.dtype)
+    params = Params(beam=beam, de_density=rho_de, dt=dt, v_max=v_max, ramp_time=ramp_time)
+    v0, w0 = initial_velocity(protocol, sample, units, v_max, static)
+    state = dataclasses.replace(rest_state(geo, cfg.dtype), v=jnp.asarray(v0, cfg.dtype),
+                                omega=jnp.asarray(w0, cfg.dtype))
+    state = integrate.initial_state(state, geo, params, cfg)
+
+    def stop(h):
+        if stop_when_broken and breaking:
+            return measure.broken_stop(h)
+        return None
+
+    traj = integrate.simulate(state, geo, params, cfg, n_limit, stop=stop, progress=progress)
+    hist = traj.history
+    keep = np.arange(1, hist["time"].size + 1) * stride <= max(n_limit, stride)
+    if traj.stop_reason == "max_steps" and not keep.all():  # trim the last chunk's overshoot
+        hist = {k: v[keep] for k, v in hist.items()}
+    n_steps = hist["time"].size * stride
+    reason = traj.stop_reason if traj.stop_reason != "max_steps" else (
+        "max_steps" if max_steps is not None and n_limit == int(max_steps) else "limit")
+    scalars = dict(measure.peak(hist), apparent_modulus=measure.apparent_modulus(hist),
+                   broken_ratio=float(hist["broken_ratio"][-1]), n_steps=int(n_steps),
+                   dt=dt, dt_critical=dtc, static_young=static.young,
+                   static_poisson=static.poisson, t_eq=t_eq, wave_speed=c0,
+                   compile_time_s=traj.compile_time_s,
+                   step_time_s=traj.run_time_s / max(traj.n_steps, 1),
+                   wall_time_s=time.perf_counter() - wall0, stop_reason=reason)
+    config = dict(strain_rate=rate, protocol=protocol, beam_young=young,
+                  beam_poisson=float(beam.poisson), beam_radius_ratio=lam,
+                  beam_strength=float(beam.strength), density=density, de_density=rho_de,
+                  breaking=bool(breaking), max_strain=max_strain, max_steps=max_steps,
+                  max_time=max_time, dt_fraction=float(dt_fraction), precision=precision,
+                  record_every=stride, ramp_time=ramp_time, reduction=reduction,
+                  v_max=v_max, n_particles=sample.n_particles, n_bonds=sample.n_bonds)
+    return TensileResult(history=hist, scalars=scalars, config=config, state=traj.state,
+                         units=units)
+
+
+def write_run_file(result: TensileResult, path, sample_path=None, sample_sha256=None) -> None:
+    """Write `result` as a run file (DESIGN §4), atomically."""
+    from jaxdem import __version__
+    attrs = dict(result.config)
+    attrs.update(result.scalars)
+    attrs["sample_file"] = str(sample_path) if sample_path else "embedded"
+    attrs["sample_sha256"] = sample_sha256 or (io.sha256(sample_path) if sample_path else "")
+    attrs["package_version"] = __version__
+    snaps = [dict(displacement=np.asarray(result.state.u) * result.units.length,
+                  rotation=np.asarray(result.state.theta),
+                  bond_alive=np.asarray(result.state.intact))]
+    io.write_run(path, attrs, result.history, snapshots=snaps)
