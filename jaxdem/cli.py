@@ -1,0 +1,220 @@
+"""The `jaxdem` command line: static, tensile, generate, plot (and what later issues add).
+
+Errors exit non-zero with one line on stderr, never a traceback. `--json` prints one JSON
+object on the last line of stdout. Every value a run used is recorded in its run file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from jaxdem import defaults
+
+
+class CLIError(Exception):
+    """A usage problem reported as one line."""
+
+
+def _jsonable(v):
+    if isinstance(v, (np.floating, float)):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
+
+
+def emit_json(obj: dict) -> None:
+    print(json.dumps({k: _jsonable(v) for k, v in obj.items()}))
+
+
+def load_sample(path):
+    from jaxdem import io
+    return io.read_sample(path if path else defaults.sample_path("dense"))
+
+
+def add_beam_args(p, strength=True, poisson=True):
+    b = defaults.BEAM
+    p.add_argument("--beam-young", type=float, default=b.young, metavar="PA",
+                   help=f"beam Young's modulus E_B [Pa] (default {b.young:g}, Table 2)")
+    if poisson:
+        p.add_argument("--beam-poisson", type=float, default=b.poisson, metavar="NU",
+                       help=f"beam Poisson ratio ν_B (default {b.poisson:g})")
+    p.add_argument("--beam-radius-ratio", type=float, default=b.radius_ratio, metavar="R",
+                   help=f"beam radius ratio λ = R_B/r̄ (default {b.radius_ratio:g})")
+    if strength:
+        p.add_argument("--beam-strength", type=float, default=b.strength, metavar="PA",
+                       help=f"beam failure stress σ_B^f [Pa] (default {b.strength:g})")
+
+
+def beam_from_args(args):
+    from jaxdem.state import BeamParams
+    return BeamParams(young=args.beam_young, poisson=getattr(args, "beam_poisson", 0.3),
+                      radius_ratio=args.beam_radius_ratio,
+                      strength=getattr(args, "beam_strength", defaults.BEAM.strength))
+
+
+# --- static -------------------------------------------------------------------------
+
+def _static(args) -> int:
+    from jaxdem import statics
+    sample = load_sample(args.sample)
+    r = statics.moduli(sample, args.beam_young, args.beam_radius_ratio)
+    out = dict(young=r.young, poisson=r.poisson, n_particles=sample.n_particles,
+               n_bonds=sample.n_bonds)
+    print(f"E = {r.young / 1e9:.4g} GPa, ν = {r.poisson:.4g} "
+          f"({sample.n_particles} DE, {sample.n_bonds} bonds)")
+    if args.json:
+        emit_json(out)
+    return 0
+
+
+# --- tensile ------------------------------------------------------------------------
+
+TENSILE_KEYS = ("strain_rate", "protocol", "beam_young", "beam_poisson", "beam_radius_ratio",
+                "beam_strength", "density", "no_breaking", "max_strain", "max_steps",
+                "max_time", "dt_fraction", "precision", "record_every", "ramp_time", "quiet")
+
+
+def _tensile(args) -> int:
+    from jaxdem import io, tensile
+    if args.out and Path(args.out).is_dir():
+        raise CLIError(f"--out {args.out} is a directory")
+    sample = load_sample(args.sample)
+    res = tensile.tensile_test(
+        sample, strain_rate=args.strain_rate, protocol=args.protocol, beam=beam_from_args(args),
+        density=args.density, breaking=not args.no_breaking, max_strain=args.max_strain,
+        max_steps=args.max_steps, max_time=args.max_time, dt_fraction=args.dt_fraction,
+        precision=args.precision, record_every=args.record_every, ramp_time=args.ramp_time,
+        progress=not args.quiet)
+    s = res.scalars
+    sample_path = args.sample or defaults.sample_path("dense")
+    if args.out:
+        tensile.write_run_file(res, args.out, sample_path=sample_path,
+                               sample_sha256=io.sha256(sample_path))
+    print(f"UTS {s['uts'] / 1e6:.4g} MPa at strain {s['strain_at_uts']:.4g} "
+          f"(rate {s['strain_rate_at_uts']:.3g} 1/s), apparent modulus "
+          f"{s['apparent_modulus'] / 1e9:.4g} GPa, broken {100 * s['broken_ratio']:.3g} %; "
+          f"{s['n_steps']} steps of {s['dt']:.3g} s in {s['wall_time_s']:.3g} s "
+          f"({s['stop_reason']})" + (f" -> {args.out}" if args.out else ""))
+    if args.json:
+        keys = ("uts", "strain_at_uts", "strain_rate_at_uts", "apparent_modulus", "broken_ratio",
+                "n_steps", "dt", "compile_time_s", "step_time_s", "wall_time_s")
+        emit_json({k: s[k] for k in keys})
+    return 0
+
+
+def _add_tensile(sub):
+    p = sub.add_parser("tensile", help="dynamic uniaxial tensile test")
+    p.add_argument("sample", nargs="?", help="sample file (default: the embedded dense sample)")
+    p.add_argument("--out", metavar="RUN.h5", help="run file to write (atomically)")
+    p.add_argument("--strain-rate", type=float, default=1e6, metavar="R",
+                   help="strain rate ε̇ [1/s] (default 1e6)")
+    p.add_argument("--protocol", default="static",
+                   help="initial velocity field: static, linear or quasistatic (default static)")
+    add_beam_args(p)
+    p.add_argument("--density", type=float, default=None, metavar="KG_M3",
+                   help="macroscopic density of the dense material [kg/m³] "
+                        "(default: the sample's, 6060 for the embedded samples)")
+    p.add_argument("--no-breaking", action="store_true", help="bonds never break (no σ_eq work)")
+    p.add_argument("--max-strain", type=float, default=None, metavar="E",
+                   help="stop at this strain (default 5e-3; 3e-4 with --no-breaking)")
+    p.add_argument("--max-steps", type=int, default=None, metavar="N")
+    p.add_argument("--max-time", type=float, default=None, metavar="S", help="simulated time limit [s]")
+    p.add_argument("--dt-fraction", type=float, default=0.15, metavar="C",
+                   help="Δt as a fraction of Δt_c (default 0.15; must stay below the stability limit)")
+    p.add_argument("--precision", choices=("float64", "float32"), default="float64")
+    p.add_argument("--record-every", type=int, default=None, metavar="K",
+                   help="steps per history record (default: about 2000 records)")
+    p.add_argument("--ramp-time", type=float, default=None, metavar="S",
+                   help="velocity rise time of the static protocol [s] (default t_eq)")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="TOML file with any of these options (underscored names); flags override it")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print a JSON object on the last line")
+    p.set_defaults(func=_tensile, config_keys=TENSILE_KEYS)
+    return p
+
+
+def _add_static(sub):
+    p = sub.add_parser("static", help="static linear tensile solve: macroscopic E and ν")
+    p.add_argument("sample", nargs="?", help="sample file (default: the embedded dense sample)")
+    add_beam_args(p, strength=False, poisson=False)
+    p.add_argument("--json", action="store_true", help="print a JSON object on the last line")
+    p.set_defaults(func=_static)
+    return p
+
+
+def apply_config(parser: argparse.ArgumentParser, sub: argparse.ArgumentParser, argv) -> argparse.Namespace:
+    """Parse `argv`; if it names --config, re-parse with the TOML values as defaults."""
+    args = parser.parse_args(argv)
+    path = getattr(args, "config", None)
+    if not path:
+        return args
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python < 3.11
+        import tomli as tomllib
+    try:
+        with open(path, "rb") as f:
+            conf = tomllib.load(f)
+    except OSError as e:
+        raise CLIError(f"cannot read config {path}: {e.strerror}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise CLIError(f"config {path} is not valid TOML: {e}") from None
+    conf = {k.replace("-", "_"): v for k, v in conf.items()}
+    unknown = sorted(set(conf) - set(args.config_keys))
+    if unknown:
+        raise CLIError(f"config {path}: unknown option(s) {', '.join(unknown)}")
+    sub.set_defaults(**conf)
+    return parser.parse_args(argv)
+
+
+def build_parser():
+    from jaxdem import __version__
+    parser = argparse.ArgumentParser(prog="jaxdem", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"jaxdem {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    subs = {"static": _add_static(sub), "tensile": _add_tensile(sub)}
+    from jaxdem import cli_generate
+    cli_generate.add_generate_parser(sub)
+    plot = sub.add_parser("plot", help="figures")
+    plot_sub = plot.add_subparsers(dest="what", required=True)
+    cli_generate.add_plot_sample_parser(plot_sub)
+    for module in REGISTER:
+        subs.update(__import__(module, fromlist=["register"]).register(sub, plot_sub) or {})
+    return parser, subs
+
+
+# modules with `register(subparsers, plot_subparsers) -> {name: parser}` (later issues)
+REGISTER: list[str] = []
+
+
+def main(argv=None) -> int:
+    from jaxdem.integrate import NonFiniteError
+    from jaxdem.sample.base import SampleError
+    argv = sys.argv[1:] if argv is None else argv
+    parser, subs = build_parser()
+    try:
+        name = next((a for a in argv if a in subs), None)
+        args = apply_config(parser, subs[name], argv) if name else parser.parse_args(argv)
+        return int(args.func(args) or 0)
+    except (CLIError, SampleError, ValueError, NonFiniteError, FileExistsError, OSError,
+            NotImplementedError) as e:
+        print(f"jaxdem: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("jaxdem: interrupted (no output written)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
