@@ -86,6 +86,19 @@ def _pins(sample: Sample, fix_x: np.ndarray) -> np.ndarray:
     return np.asarray(pins, dtype=np.int64)
 
 
+def solve(K: sp.spmatrix, fixed: np.ndarray, u: np.ndarray, load: np.ndarray | None = None) -> np.ndarray:
+    """Solve K u = load for the free DOFs, the DOFs where `fixed` holds keeping their
+    values in `u` (DOF order 3p + c)."""
+    u = np.array(u, dtype=np.float64)
+    free = np.flatnonzero(~fixed)
+    Kc = K.tocsc()
+    rhs = -(Kc[free][:, np.flatnonzero(fixed)] @ u[fixed])
+    if load is not None:
+        rhs = rhs + load[free]
+    u[free] = spla.spsolve(Kc[free][:, free].tocsc(), rhs)
+    return u
+
+
 def tensile(sample: Sample, young: float = 2865e9, radius_ratio: float = 0.3,
             strain: float = 1e-4, K: sp.spmatrix | None = None) -> StaticResult:
     """Static uniaxial tension of `sample` under the tensile test's boundary conditions."""
@@ -103,11 +116,7 @@ def tensile(sample: Sample, young: float = 2865e9, radius_ratio: float = 0.3,
     fixed = np.zeros(3 * n, bool)
     fixed[3 * np.flatnonzero(fix_x)] = True
     fixed[_pins(sample, fix_x)] = True
-    free = np.flatnonzero(~fixed)
-    Kc = K.tocsc()
-    Kff = Kc[free][:, free]
-    rhs = -(Kc[free][:, np.flatnonzero(fixed)] @ u[fixed])
-    u[free] = spla.spsolve(Kff.tocsc(), rhs)
+    u = solve(K, fixed, u)
     f = -(K @ u) * young  # beam loads on the DEs
     s0 = sample.thickness * ly
     s_min = f[3 * np.flatnonzero(g["xmin"])].sum() / s0
