@@ -1,0 +1,92 @@
+"""The jaxdem command: JSON outputs, config precedence, one-line errors, no clobbering."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from jaxdem import io
+from jaxdem.cli import main
+from jaxdem.sample import triangular_lattice
+
+
+@pytest.fixture(scope="module")
+def sample_file(tmp_path_factory):
+    return str(io.write_sample(triangular_lattice(12, 10), tmp_path_factory.mktemp("s") / "lat.h5"))
+
+
+def _json(capsys):
+    out = capsys.readouterr().out.strip().splitlines()
+    return json.loads(out[-1])
+
+
+def test_static_json(sample_file, capsys):
+    assert main(["static", sample_file, "--beam-young", "1e12", "--json"]) == 0
+    d = _json(capsys)
+    assert set(d) == {"young", "poisson", "n_particles", "n_bonds"}
+    assert d["n_particles"] == 120 and d["young"] > 0
+
+
+def test_static_default_sample(capsys):
+    assert main(["static", "--json"]) == 0
+    assert _json(capsys)["n_particles"] > 1000
+
+
+TENSILE_FAST = ["--strain-rate", "1e7", "--max-strain", "3e-4", "--quiet"]
+
+
+def test_tensile_json_and_run_file(sample_file, tmp_path, capsys):
+    out = tmp_path / "run.h5"
+    assert main(["tensile", sample_file, "--out", str(out), "--json", *TENSILE_FAST]) == 0
+    d = _json(capsys)
+    for k in ("uts", "strain_at_uts", "strain_rate_at_uts", "apparent_modulus", "broken_ratio",
+              "n_steps", "dt", "compile_time_s", "step_time_s", "wall_time_s"):
+        assert k in d
+    attrs, hist = io.read_run(out)
+    assert attrs["strain_rate"] == 1e7 and attrs["protocol"] == "static"
+    assert attrs["beam_young"] == 2865e9 and attrs["sample_sha256"] == io.sha256(sample_file)
+    assert attrs["n_steps"] == d["n_steps"] and len(hist["stress"]) > 10
+
+
+def test_config_file_and_flag_precedence(sample_file, tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('strain_rate = 2e7\nmax_strain = 2e-4\nbeam_strength = 1e9\nquiet = true\n')
+    out = tmp_path / "run.h5"
+    assert main(["tensile", sample_file, "--config", str(cfg), "--strain-rate", "3e7",
+                 "--out", str(out)]) == 0
+    attrs, _ = io.read_run(out)
+    assert attrs["strain_rate"] == 3e7  # flag wins
+    assert attrs["beam_strength"] == 1e9 and attrs["max_strain"] == 2e-4  # from the file
+    cfg.write_text('strain_rat = 1\n')
+    assert main(["tensile", sample_file, "--config", str(cfg)]) == 2
+    assert "unknown option" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--dt-fraction", "1.5"], ">= 1"),
+    (["--protocol", "nope"], "unknown protocol"),
+    (["--strain-rate", "-5"], "strain rate"),
+    (["--beam-young", "nan"], "Young"),
+])
+def test_bad_input_one_line_and_output_untouched(sample_file, tmp_path, capsys, args, match):
+    out = tmp_path / "run.h5"
+    out.write_bytes(b"precious")
+    assert main(["tensile", sample_file, "--out", str(out), *TENSILE_FAST, *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and match in err[0] and "Traceback" not in err[0]
+    assert out.read_bytes() == b"precious"
+
+
+def test_malformed_sample_file_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.h5"
+    bad.write_text("nope")
+    assert main(["static", str(bad)]) == 2
+    assert "not a readable HDF5" in capsys.readouterr().err
+
+
+def test_entry_point_has_no_traceback(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "jaxdem.cli", "static", str(tmp_path / "absent.h5")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().startswith("jaxdem: error:") and "Traceback" not in r.stderr
