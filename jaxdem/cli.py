@@ -55,11 +55,24 @@ def add_beam_args(p, strength=True, poisson=True):
                        help=f"beam failure stress σ_B^f [Pa] (default {b.strength:g})")
 
 
+BEAM_FIELDS = ("young", "poisson", "radius_ratio", "strength")
+
+
 def beam_from_args(args):
+    """Beam parameters: the flags, where `--beam FILE` (a calibration result) supplies
+    every value not given explicitly on the command line."""
     from jaxdem.state import BeamParams
-    return BeamParams(young=args.beam_young, poisson=getattr(args, "beam_poisson", 0.3),
-                      radius_ratio=args.beam_radius_ratio,
-                      strength=getattr(args, "beam_strength", defaults.BEAM.strength))
+    values = {f: getattr(args, f"beam_{f}", getattr(defaults.BEAM, f)) for f in BEAM_FIELDS}
+    path = getattr(args, "beam", None)
+    if path:
+        from calibration import load_beam
+        calibrated = load_beam(path)
+        argv = getattr(args, "argv", ())
+        for f in BEAM_FIELDS:
+            flag = "--beam-" + f.replace("_", "-")
+            if not any(a == flag or a.startswith(flag + "=") for a in argv):
+                values[f] = getattr(calibrated, f)
+    return BeamParams(**values)
 
 
 # --- static -------------------------------------------------------------------------
@@ -79,7 +92,7 @@ def _static(args) -> int:
 
 # --- tensile ------------------------------------------------------------------------
 
-TENSILE_KEYS = ("strain_rate", "protocol", "beam_young", "beam_poisson", "beam_radius_ratio",
+TENSILE_KEYS = ("strain_rate", "protocol", "beam", "beam_young", "beam_poisson", "beam_radius_ratio",
                 "beam_strength", "density", "no_breaking", "max_strain", "max_steps",
                 "max_time", "dt_fraction", "precision", "record_every", "ramp_time", "quiet")
 
@@ -121,6 +134,9 @@ def _add_tensile(sub):
     p.add_argument("--protocol", default="static",
                    help="initial velocity field: static, linear or quasistatic (default static)")
     add_beam_args(p)
+    p.add_argument("--beam", metavar="CALIB.json",
+                   help="beam parameters from a calibration file (`jaxdem calibrate --out`); "
+                        "explicit --beam-* flags override it")
     p.add_argument("--density", type=float, default=None, metavar="KG_M3",
                    help="macroscopic density of the dense material [kg/m³] "
                         "(default: the sample's, 6060 for the embedded samples)")
@@ -206,6 +222,7 @@ def main(argv=None) -> int:
     try:
         name = next((a for a in argv if a in subs), None)
         args = apply_config(parser, subs[name], argv) if name else parser.parse_args(argv)
+        args.argv = tuple(argv)
         return int(args.func(args) or 0)
     except (CLIError, SampleError, ValueError, NonFiniteError, FileExistsError, OSError,
             NotImplementedError) as e:
