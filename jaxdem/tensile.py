@@ -22,6 +22,7 @@ from jaxdem.units import Units
 
 EQUILIBRIUM_TRANSITS = 4  # n in t_eq = n L_x / C0
 TARGET_RECORDS = 2000  # default history length up to the strain limit
+RECORDS_PER_CHUNK = 64  # host checks (stop rules, finiteness, progress) every 64 records
 
 
 @dataclasses.dataclass
@@ -128,7 +129,7 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
     if max_steps is not None:
         n_limit = min(n_limit, int(max_steps))
     stride = int(record_every) if record_every else _stride(n_limit)
-    records = max(1, min(100, math.ceil(n_limit / stride)))
+    records = RECORDS_PER_CHUNK  # fixed, so only the stride can change the compiled chunk
 
     units = Units.for_sample(sample.mean_radius, sample.de_density)
     cfg = integrate.Config(units=units, stride=stride, records=records, breaking=breaking,

@@ -94,3 +94,23 @@ def test_stability_limit_estimate():
     ratio = (stability.stability_limit(LATTICE, b.young, b.radius_ratio, LATTICE.de_density)
              / stability.critical_dt(LATTICE, b.young, b.radius_ratio, LATTICE.de_density))
     assert 0.7 < ratio < 0.9
+
+
+def test_second_run_with_new_parameters_does_not_recompile():
+    from jaxdem import integrate
+    kw = dict(breaking=True, max_strain=1e-4, record_every=8)
+    tensile_test(LATTICE, strain_rate=1e7, **kw)
+    before = integrate.TRACE_COUNT["chunk"]
+    r = tensile_test(LATTICE, strain_rate=2e7, density=5000.0, protocol="linear",
+                     beam=BeamParams(young=2e12, poisson=0.25, radius_ratio=0.28, strength=3e9), **kw)
+    assert integrate.TRACE_COUNT["chunk"] == before
+    assert r.scalars["compile_time_s"] == 0.0
+
+
+def test_no_breaking_switch_keeps_every_bond():
+    s2 = chain(2)
+    beam = BeamParams(strength=4e9)
+    eps_break = 4e9 / (2 * beam.young)
+    r = tensile_test(s2, strain_rate=1e7, beam=beam, breaking=False, max_strain=2 * eps_break)
+    assert np.all(r.history["broken_ratio"] == 0) and bool(r.state.intact.all())
+    assert r.history["stress"].max() > 1.5 * r.history["stress"][r.history["strain"] <= eps_break].max()
