@@ -1,0 +1,129 @@
+"""Differentiable objectives of the calibration: the macroscopic E, ν and σ_f of a sample
+as functions of the beam parameters (E_B, λ = R_B/r̄, σ_B^f).
+
+1. `StaticModel` — linear statics with implicit differentiation. With lengths in r̄ and
+   E_B = 1 the stiffness is K(λ) = A Kₐ + I K_b (A = πλ², I = πλ⁴/4, Kₐ/K_b the axial and
+   bending parts, assembled once), so u = K_ff⁻¹ b(λ) does not depend on E_B and
+
+       E = E_B · σ̄(λ)/ε,   ν = −ε_y/ε,   σ_1 = σ_B^f · σ̄(λ) / max_b σ_eq,b(λ)
+
+   (σ̄ the boundary stress, σ_eq the Rankine stress of bond b, both for the imposed unit
+   strain). σ_1 is the macroscopic stress at the first bond failure: the analytic
+   first-failure strength. One factorisation and one solve give the values; a gradient
+   is one more solve (reverse: adjoint; forward: one per parameter) — `jaxdem.statics`
+   is the non-differentiable twin it is tested against.
+
+2. `dynamic_modulus` — E from the dynamic tensile test: `jax.grad` through the
+   velocity-Verlet `lax.scan` of the engine (`jaxdem.integrate.step`), no breaking, with
+   `jax.checkpoint` on each record so that reverse mode stores one carry per record plus
+   one record's residuals (see docs/calibration.md for the measured memory).
+
+3. `masked_strength` — the real model: UTS of the engine's masked (hard-break) tensile
+   test under `StrengthProtocol`. Bond deletion is not differentiable; `StaticModel`'s σ_1
+   is its surrogate: for the dense samples the peak is the first failure (brittle), the
+   UTS is homogeneous of degree 1 in σ_B^f and independent of E_B in the quasi-static
+   limit, and the surrogate's slopes agree with the masked model's finite differences
+   (tests/test_calibration_strength.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from calibration import sparse
+from jaxdem import integrate, loading, stability, statics, tensile
+from jaxdem.sample.base import Sample
+from jaxdem.state import BeamParams, Params, boundary_groups, make_geometry, rest_state
+from jaxdem.units import Units
+
+
+# --- 1. statics with implicit differentiation ---------------------------------------
+
+class StaticModel:
+    """Differentiable linear statics of `sample` under the tensile-test boundary
+    conditions (DESIGN §3). Host precomputation happens once here; `response` is pure JAX.
+    """
+
+    def __init__(self, sample: Sample):
+        self.sample = sample
+        rbar = sample.mean_radius
+        x0, pairs, n = sample.position / rbar, sample.pairs, sample.n_particles
+        d0 = x0[pairs[:, 1]] - x0[pairs[:, 0]]
+        L0 = np.linalg.norm(d0, axis=1)
+        d0j, L0j = jnp.asarray(d0), jnp.asarray(L0)
+        self._ka = np.asarray(statics._local_stiffness(d0j, L0j, 1.0, 0.0))  # (M, 6, 6)
+        self._kb = np.asarray(statics._local_stiffness(d0j, L0j, 0.0, 1.0))
+        self._e0 = d0 / L0[:, None]
+        dofs = np.concatenate([3 * pairs[:, :1] + np.arange(3), 3 * pairs[:, 1:] + np.arange(3)], axis=1)
+        self._dofs = dofs
+        g = boundary_groups(sample)
+        self._groups = g
+        fix_x = g["xmin"] | g["xmax"]
+        fixed = np.zeros(3 * n, bool)
+        fixed[3 * np.flatnonzero(fix_x)] = True
+        fixed[statics._pins(sample, fix_x)] = True
+        free = np.flatnonzero(~fixed)
+        ext = sample.extent() / rbar
+        self.lx, self.ly = float(ext[0]), float(ext[1])
+        self.s0 = sample.thickness / rbar * self.ly
+        uc = np.zeros(3 * n)
+        uc[3 * np.flatnonzero(g["xmax"])] = self.lx  # unit strain: u_x = ε L_x, ε = 1
+        self._uc = uc
+        # COO pattern of every local entry, then the unique entries of K_ff
+        rows = np.repeat(dofs, 6, axis=1).ravel()
+        cols = np.tile(dofs, (1, 6)).ravel()
+        slot = -np.ones(3 * n, np.int64)
+        slot[free] = np.arange(free.size)
+        ff = (slot[rows] >= 0) & (slot[cols] >= 0)
+        fc = (slot[rows] >= 0) & fixed[cols] & (uc[cols] != 0)
+        key = slot[rows[ff]] * free.size + slot[cols[ff]]
+        ukey, inv = np.unique(key, return_inverse=True)
+        self._ff, self._ff_inv, self._n_ff = np.flatnonzero(ff), inv, ukey.size
+        self._ff_rows, self._ff_cols = (ukey // free.size).astype(np.int64), (ukey % free.size).astype(np.int64)
+        self._fc, self._fc_rows, self._fc_u = np.flatnonzero(fc), slot[rows[fc]], uc[cols[fc]]
+        self._free, self.n_free = free, free.size
+        self._jit = jax.jit(self.response)
+
+    def _values(self, radius_ratio):
+        A = jnp.pi * radius_ratio**2
+        I = 0.25 * jnp.pi * radius_ratio**4
+        return A * jnp.asarray(self._ka) + I * jnp.asarray(self._kb), A, I  # (M, 6, 6)
+
+    def response(self, young, radius_ratio) -> dict:
+        """Macroscopic young [Pa], poisson [-] and strength_ratio σ_1/σ_B^f [-] (the
+        first-failure surrogate) for beam modulus `young` [Pa] and ratio λ — JAX, traced."""
+        k, A, I = self._values(radius_ratio)
+        kv = k.reshape(-1)
+        vals = jax.ops.segment_sum(kv[self._ff], jnp.asarray(self._ff_inv), num_segments=self._n_ff)
+        rhs = -jax.ops.segment_sum(kv[self._fc] * self._fc_u, jnp.asarray(self._fc_rows),
+                                   num_segments=self.n_free)
+        uf = sparse.solve(vals, rhs, self._ff_rows, self._ff_cols)
+        u = jnp.asarray(self._uc).at[self._free].set(uf)
+        q = u[self._dofs]  # (M, 6)
+        kq = jnp.einsum("mab,mb->ma", k, q)  # K_local q = −(linear end loads)
+        rows = jnp.asarray(self._dofs.ravel())
+        f = -jax.ops.segment_sum(kq.ravel(), rows, num_segments=u.size)  # loads on the DEs
+        g = self._groups
+        s_min = jnp.sum(f[3 * np.flatnonzero(g["xmin"])]) / self.s0
+        s_max = -jnp.sum(f[3 * np.flatnonzero(g["xmax"])]) / self.s0
+        ratio = 0.5 * (s_min + s_max)  # E / E_B
+        uy = u[1::3]
+        ey = (jnp.mean(uy[np.flatnonzero(g["ymax"])]) - jnp.mean(uy[np.flatnonzero(g["ymin"])])) / self.ly
+        N = jnp.sum(kq[:, 3:5] * jnp.asarray(self._e0), axis=1)
+        M = jnp.maximum(jnp.abs(kq[:, 2]), jnp.abs(kq[:, 5]))
+        s_eq = jnp.maximum(N / A + M * radius_ratio / I, 0.0)  # σ_eq / E_B per unit strain
+        return dict(young=young * ratio, poisson=-ey, strength_ratio=ratio / jnp.max(s_eq))
+
+    def evaluate(self, young, radius_ratio) -> dict:
+        """`response` as floats (jitted)."""
+        out = self._jit(jnp.asarray(young, jnp.float64), jnp.asarray(radius_ratio, jnp.float64))
+        return {k: float(v) for k, v in out.items()}
+
+    def strength(self, beam: BeamParams) -> float:
+        """First-failure surrogate σ_1 = σ_B^f · strength_ratio(λ) [Pa]."""
+        return float(beam.strength) * self.evaluate(beam.young, beam.radius_ratio)["strength_ratio"]
