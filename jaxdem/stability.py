@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxdem.sample.base import Sample, bond_lengths
+from jaxdem.sample.base import Sample, bond_lengths, fingerprint
 
 DEFAULT_DT_FRACTION = 0.15
 
@@ -48,8 +48,7 @@ def stability_limit(sample: Sample, young: float, radius_ratio: float, de_densit
     """Exact explicit limit 2/ω_max [s] of the linearised free lattice (cached: ω_max
     scales as sqrt(E_B/ρ_DE) for a given geometry and λ)."""
     from jaxdem.statics import max_frequency
-    key = (sample.n_particles, sample.n_bonds, float(sample.position.sum()),
-           float(sample.radius.sum()), int(sample.pairs.sum()), float(radius_ratio))
+    key = (fingerprint(sample), float(radius_ratio))
     if key not in _OMEGA_CACHE:
         _OMEGA_CACHE[key] = max_frequency(sample, 1.0, radius_ratio, 1.0)
     return 2.0 / (_OMEGA_CACHE[key] * np.sqrt(young / de_density))

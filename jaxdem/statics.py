@@ -22,7 +22,7 @@ import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
 from jaxdem import beam
-from jaxdem.sample.base import Sample
+from jaxdem.sample.base import Sample, fingerprint
 from jaxdem.state import boundary_groups
 
 
@@ -99,13 +99,39 @@ def solve(K: sp.spmatrix, fixed: np.ndarray, u: np.ndarray, load: np.ndarray | N
     return u
 
 
+_CACHE: dict = {}
+
+
 def tensile(sample: Sample, young: float = 2865e9, radius_ratio: float = 0.3,
             strain: float = 1e-4, K: sp.spmatrix | None = None) -> StaticResult:
-    """Static uniaxial tension of `sample` under the tensile test's boundary conditions."""
+    """Static uniaxial tension of `sample` under the tensile test's boundary conditions.
+
+    The solve is linear in E_B (the displacement field does not depend on it), so the
+    E_B = 1 solution is cached per (geometry, λ, strain) and rescaled; pass `K` (the
+    E_B = 1 stiffness) to bypass the cache.
+    """
     if not (np.isfinite(young) and young > 0):
         raise ValueError(f"beam Young's modulus must be positive, got {young!r}")
     if not (np.isfinite(radius_ratio) and radius_ratio > 0):
         raise ValueError(f"beam radius ratio must be positive, got {radius_ratio!r}")
+    if K is not None:
+        return _scaled(_tensile_unit(sample, radius_ratio, strain, K), young)
+    key = (fingerprint(sample), float(radius_ratio), float(strain))
+    if key not in _CACHE:
+        if len(_CACHE) >= 8:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = _tensile_unit(sample, radius_ratio, strain, None)
+    return _scaled(_CACHE[key], young)
+
+
+def _scaled(r: StaticResult, young: float) -> StaticResult:
+    return dataclasses.replace(r, young=r.young * young, stress_xmin=r.stress_xmin * young,
+                               stress_xmax=r.stress_xmax * young,
+                               displacement=r.displacement.copy(), rotation=r.rotation.copy())
+
+
+def _tensile_unit(sample: Sample, radius_ratio: float, strain: float, K) -> StaticResult:
+    """The tensile solve for E_B = 1."""
     g = boundary_groups(sample)
     n = sample.n_particles
     lx, ly = sample.extent()
@@ -117,7 +143,7 @@ def tensile(sample: Sample, young: float = 2865e9, radius_ratio: float = 0.3,
     fixed[3 * np.flatnonzero(fix_x)] = True
     fixed[_pins(sample, fix_x)] = True
     u = solve(K, fixed, u)
-    f = -(K @ u) * young  # beam loads on the DEs
+    f = -(K @ u)  # beam loads on the DEs
     s0 = sample.thickness * ly
     s_min = f[3 * np.flatnonzero(g["xmin"])].sum() / s0
     s_max = -f[3 * np.flatnonzero(g["xmax"])].sum() / s0

@@ -171,6 +171,15 @@ def validate(s: Sample) -> None:
             _fail("pores/center and pores/radius must be finite with positive radii")
 
 
+def fingerprint(s: Sample) -> str:
+    """Hash of the geometry (positions, radii, bonds): a cache key for derived results."""
+    import hashlib
+    h = hashlib.sha1()
+    for a in (s.position, s.radius, s.pairs):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
 def bond_lengths(s: Sample) -> np.ndarray:
     """Reference bond lengths L0 [m]."""
     return np.linalg.norm(s.position[s.pairs[:, 1]] - s.position[s.pairs[:, 0]], axis=1)
