@@ -67,18 +67,34 @@ def _stride(n_steps: int) -> int:
 
 
 def initial_velocity(protocol: str, sample: Sample, units: Units, v_max: float,
-                     static: statics.StaticResult):
-    """(v (N, 2), ω (N,)) of the protocol at t = 0, internal units."""
+                     static: statics.StaticResult, *, beam: BeamParams | None = None,
+                     de_density: float | None = None,
+                     dt_fraction: float = stability.DEFAULT_DT_FRACTION,
+                     precision: str = "float64", info: dict | None = None):
+    """(v (N, 2), ω (N,)) of the protocol at t = 0, internal units.
+
+    heterogeneous needs `beam` and `de_density` (its preliminary run); its force-balance
+    diagnostics go into `info` (a dict) when given.
+    """
     n = sample.n_particles
     if protocol == "static":
         return np.zeros((n, 2)), np.zeros(n)
     if protocol == "linear":
         return loading.linear_field(sample.position, v_max) / units.velocity, np.zeros(n)
     if protocol == "quasistatic":  # V_max × the static field per unit X_max displacement
-        delta = static.strain * sample.extent()[0]
-        return (v_max * static.displacement / delta / units.velocity,
-                v_max * static.rotation / delta * units.time)
-    raise ValueError(f"protocol {protocol!r} is not available yet; use static, linear or quasistatic")
+        from jaxdem import protocols
+        f = protocols.quasistatic_field(sample, beam, static)
+        return v_max * f.velocity / units.velocity, v_max * f.spin * units.time
+    if protocol == "heterogeneous":  # the study's preliminary run at 0.01 m/s (eq. 19)
+        from jaxdem import protocols
+        beam = BeamParams() if beam is None else beam
+        rho_de = sample.de_density if de_density is None else de_density
+        f = protocols.heterogeneous_field(sample, beam, rho_de, dt_fraction=dt_fraction,
+                                          precision=precision)
+        if info is not None:
+            info.update(protocols.diagnostic_scalars(f))
+        return v_max * f.velocity / units.velocity, v_max * f.spin * units.time
+    raise ValueError(f"protocol {protocol!r} is not available; choose one of {loading.PROTOCOLS}")
 
 
 def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "static",
@@ -136,7 +152,10 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
                            reduction=reduction, precision=precision)
     geo = make_geometry(sample, units, cfg.dtype)
     params = Params(beam=beam, de_density=rho_de, dt=dt, v_max=v_max, ramp_time=ramp_time)
-    v0, w0 = initial_velocity(protocol, sample, units, v_max, static)
+    field_info: dict = {}
+    v0, w0 = initial_velocity(protocol, sample, units, v_max, static, beam=beam,
+                              de_density=rho_de, dt_fraction=dt_fraction, precision=precision,
+                              info=field_info)
     state = dataclasses.replace(rest_state(geo, cfg.dtype), v=jnp.asarray(v0, cfg.dtype),
                                 omega=jnp.asarray(w0, cfg.dtype))
     state = integrate.initial_state(state, geo, params, cfg)
@@ -161,6 +180,10 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
                    compile_time_s=traj.compile_time_s,
                    step_time_s=traj.run_time_s / max(traj.n_steps, 1),
                    wall_time_s=time.perf_counter() - wall0, stop_reason=reason)
+    from jaxdem import analysis
+    scalars.update(analysis.equilibrium_scalars(hist, scalars, lx=lx, density=rho,
+                                                young=static.young, t_eq=t_eq))
+    scalars.update(field_info)
     config = dict(strain_rate=rate, protocol=protocol, beam_young=young,
                   beam_poisson=float(beam.poisson), beam_radius_ratio=lam,
                   beam_strength=float(beam.strength), density=density, de_density=rho_de,

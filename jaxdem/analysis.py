@@ -1,0 +1,157 @@
+"""Fragmentation and equilibrium analysis of a tensile run (DESIGN §3, paper §6.2–6.3).
+
+- Breakage: broken-beam ratio at the UTS and "when the stress has vanished" (first record
+  after the peak with σ̄ ≤ 1 % UTS), as in Fig. 9(b).
+- Fragments: connected components of the intact-bond graph; a fragment is a component of
+  at least `min_size` DEs (single DEs shed by the cracks are counted apart, as `loose`).
+- Virial stress per DE: σ_i = (1/(2V_i)) Σ_{bonds b of i} (x_j − x_i) ⊗ f_b,i, f_b,i the force
+  bond b exerts on i, V_i = (4/3)π r_i³ · V/V_DE_tot. Both ends of a bond get the same
+  tensor d ⊗ F_i (d = x_j − x_i, F_i = −F_j), so Σ_i V_i σ_i = Σ_b d ⊗ F_i: the volume
+  average is the bond-network stress and tracks σ̄ (tension > 0).
+- Equilibrium (paper §2): t_eq = n L_x/C0; the largest rate a relaxed sample takes in
+  equilibrium, eq. 5, ε̇_max = σ_f/(n L_x √(ρE)) (σ_f: the run's UTS); the force-balance
+  ratio σ_Xmin/σ_Xmax over time, its value at the UTS and its worst deviation from 1 while
+  σ̄ ≥ 10 % of the UTS before the peak.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxdem import beam
+
+FRAGMENT_MIN_DE = 10  # smallest component counted as a fragment [DE]
+NULL_STRESS = 0.01  # "stress has vanished": σ̄ ≤ this × UTS after the peak
+
+
+# --- breakage ------------------------------------------------------------------------
+
+def breakage(history: dict, null: float = NULL_STRESS) -> dict:
+    """Broken-beam ratio at the UTS and when σ̄ has vanished after it (NaN if never)."""
+    sig, br = np.asarray(history["stress"]), np.asarray(history["broken_ratio"])
+    k = int(np.argmax(sig))
+    after = np.flatnonzero(sig[k:] <= null * sig[k])
+    out = dict(broken_at_uts=float(br[k]), broken_final=float(br[-1]),
+               broken_at_null=float("nan"), time_at_null=float("nan"),
+               strain_at_null=float("nan"))
+    if after.size:
+        n = k + int(after[0])
+        out.update(broken_at_null=float(br[n]), time_at_null=float(history["time"][n]),
+                   strain_at_null=float(history["strain"][n]))
+    return out
+
+
+def vanished_stop(history: dict, margin: float = 1.0, null: float = NULL_STRESS) -> str | None:
+    """'vanished' once the time is (1 + margin) × the time at which σ̄ first fell to
+    `null`·UTS after the peak (bonds broken): the sweeps' stop rule. The engine's
+    `measure.broken_stop` (stress below 1 % *at the last record* and no bond broken for a
+    while) also stops it; after fracture σ̄ rings about zero, so that alone can take long."""
+    from jaxdem.measure import broken_stop
+    if broken_stop(history):
+        return "broken"
+    b = breakage(history, null)
+    if not b["broken_final"] > 0 or not math.isfinite(b["time_at_null"]):
+        return None
+    return "vanished" if history["time"][-1] >= (1.0 + margin) * b["time_at_null"] else None
+
+
+# --- fragments -----------------------------------------------------------------------
+
+def component_labels(n_particles: int, pairs: np.ndarray, intact: np.ndarray) -> np.ndarray:
+    """Component label of every DE in the graph of the intact bonds."""
+    import scipy.sparse as sp
+    import scipy.sparse.csgraph as csgraph
+    p = np.asarray(pairs)[np.asarray(intact, bool)]
+    adj = sp.coo_matrix((np.ones(len(p)), (p[:, 0], p[:, 1])), shape=(n_particles, n_particles))
+    return csgraph.connected_components(adj, directed=False)[1]
+
+
+def fragment_sizes(n_particles: int, pairs: np.ndarray, intact: np.ndarray) -> np.ndarray:
+    """Sizes [DE] of all components, largest first."""
+    return np.sort(np.bincount(component_labels(n_particles, pairs, intact)))[::-1]
+
+
+def fragment_stats(n_particles: int, pairs: np.ndarray, intact: np.ndarray,
+                   min_size: int = FRAGMENT_MIN_DE) -> dict:
+    """fragments (components ≥ min_size DE), components (all), loose (single DEs),
+    largest_fraction (largest component / N), sizes (≥ min_size, largest first)."""
+    sizes = fragment_sizes(n_particles, pairs, intact)
+    big = sizes[sizes >= min_size]
+    return dict(fragments=int(big.size), components=int(sizes.size),
+                loose=int(np.count_nonzero(sizes == 1)),
+                largest_fraction=float(sizes[0] / n_particles), sizes=big)
+
+
+# --- virial stress -------------------------------------------------------------------
+
+@jax.jit
+def _virial(x0_d0, du, L0, theta_i, theta_j, i, j, w, EA, EI, radius, volume_ratio):
+    Fj, _, _, _ = beam.bond_forces(x0_d0, du, L0, theta_i, theta_j, EA, EI)
+    d = x0_d0 + du
+    T = (d[:, :, None] * (-Fj)[:, None, :]) * w[:, None, None]  # d ⊗ F_i per bond
+    n = radius.shape[0]
+    S = jax.ops.segment_sum(jnp.concatenate([T, T]), jnp.concatenate([i, j]), num_segments=n)
+    V = 4.0 / 3.0 * jnp.pi * radius**3 * volume_ratio
+    return 0.5 * S / V[:, None, None]
+
+
+def virial(geo, coef, u, theta, intact, units) -> np.ndarray:
+    """(N, 2, 2) virial stress of every DE [Pa] (internal-unit geometry/state in,
+    SI out); coef from `jaxdem.integrate.coefficients`."""
+    u, theta = jnp.asarray(u), jnp.asarray(theta)
+    du = u[geo.j] - u[geo.i]
+    s = _virial(geo.d0, du, geo.L0, theta[geo.i], theta[geo.j], geo.i, geo.j,
+                jnp.asarray(intact).astype(u.dtype), coef.EA, coef.EI, geo.radius,
+                geo.volume_ratio)
+    return np.asarray(s) * units.pressure
+
+
+def virial_of_result(result, sample, state=None) -> np.ndarray:
+    """Virial stress (N, 2, 2) [Pa] of a TensileResult's final state (or `state`)."""
+    from jaxdem import integrate
+    from jaxdem.state import BeamParams, Params, make_geometry
+    c = result.config
+    geo = make_geometry(sample, result.units)
+    bp = BeamParams(c["beam_young"], c["beam_poisson"], c["beam_radius_ratio"], c["beam_strength"])
+    coef = integrate.coefficients(Params(beam=bp, de_density=c["de_density"], dt=result.scalars["dt"]),
+                                  geo, result.units, jnp.float64)
+    s = result.state if state is None else state
+    return virial(geo, coef, s.u, s.theta, s.intact, result.units)
+
+
+# --- equilibrium ---------------------------------------------------------------------
+
+def balance_ratio(history: dict) -> np.ndarray:
+    """σ_Xmin/σ_Xmax over time (NaN where σ_Xmax = 0)."""
+    smax = np.asarray(history["stress_xmax"], float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(smax != 0, np.asarray(history["stress_xmin"]) / smax, np.nan)
+
+
+def equilibrium_rate_limit(strength: float, lx: float, density: float, young: float,
+                           n: float = 4.0) -> float:
+    """Eq. 5: ε̇ < σ_f/(n L_x √(ρE)) [1/s]."""
+    return float(strength / (n * lx * math.sqrt(density * young)))
+
+
+def equilibrium_scalars(history: dict, scalars: dict, *, lx: float, density: float,
+                        young: float, t_eq: float, n: float = 4.0) -> dict:
+    """Equilibrium diagnostics of a run (see the module docstring)."""
+    r = balance_ratio(history)
+    sig = np.asarray(history["stress"])
+    k = int(np.argmax(sig))
+    br = np.asarray(history["broken_ratio"])
+    elastic = (np.arange(sig.size) <= k) & (br == 0)  # loading, before the first break
+    sel = elastic & (sig >= 0.1 * sig[k]) & np.isfinite(r)
+    dev = float(np.max(np.abs(r[sel] - 1.0))) if sel.any() and sig[k] > 0 else float("nan")
+    uts = float(scalars.get("uts", sig[k]))
+    t_fail = float(history["time"][k])
+    return dict(equilibrium_rate_max=equilibrium_rate_limit(uts, lx, density, young, n)
+                if uts > 0 else float("nan"),
+                balance_at_uts=float(r[k]), balance_max_deviation=dev,
+                t_fail_over_t_eq=t_fail / t_eq if t_eq > 0 else float("nan"),
+                **breakage(history))

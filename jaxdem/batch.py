@@ -1,0 +1,402 @@
+"""Batched tensile runs: members that share a compiled step run under one `vmap`.
+
+A member is one tensile test prepared on the host exactly as `jaxdem.tensile.tensile_test`
+prepares it (ρ_DE, Δt, t_eq, the protocol's initial field, the step limit). Members of a
+batch share the static `Config` (stride, records per chunk, breaking, precision); their
+geometry is padded to common shapes — extra DEs carry no bond and sit outside every
+boundary group, extra bonds join DE 0 to itself and start broken, so they add nothing —
+and their parameters (E_B, σ_B^f, ρ_DE, Δt, V_max, ramp) are traced per member.
+
+The batch axis is sharded over `jax.devices()` (a 1-D `Mesh`, `NamedSharding`; padded to
+a multiple of the device count). After every chunk each member's stop rule is checked
+on its own history (the same rule and chunking as a single run, so a member's numbers
+are those of the single run); with `early_exit` the finished members are dropped and the
+batch is compacted to the next multiple of the device count (one more compilation per
+batch size), so a broken sample stops costing work. `BatchStats` says what that saved.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxdem import integrate, loading, measure, stability, statics, tensile
+from jaxdem.sample.base import Sample
+from jaxdem.state import BeamParams, Geometry, Params, make_geometry, rest_state
+from jaxdem.units import Units
+
+
+@dataclasses.dataclass
+class Member:
+    """One prepared tensile run (host side). Times [s], rates [1/s], SI throughout."""
+
+    sample: Sample
+    strain_rate: float
+    protocol: str
+    beam: BeamParams
+    density: float | None
+    de_density: float
+    dt: float
+    dt_critical: float
+    static: statics.StaticResult
+    t_eq: float
+    wave_speed: float
+    lx: float
+    rho: float
+    ramp_time: float
+    v_max: float
+    n_limit: int
+    max_strain: float
+    max_steps: int | None
+    max_time: float | None
+    dt_fraction: float
+    v0: np.ndarray  # (N, 2) SI
+    w0: np.ndarray  # (N,) SI
+    field_info: dict
+    label: str = ""
+
+
+def prepare(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "heterogeneous",
+            beam: BeamParams = BeamParams(), density: float | None = None,
+            breaking: bool = True, max_strain: float | None = None,
+            max_steps: int | None = None, max_time: float | None = None,
+            dt_fraction: float = stability.DEFAULT_DT_FRACTION, precision: str = "float64",
+            ramp_time: float | None = None, label: str = "") -> Member:
+    """Everything `tensile_test` derives before its first step (same rules, same checks)."""
+    loading.check_protocol(protocol)
+    rate = tensile._positive("strain rate", strain_rate)
+    beam = tensile.check_beam(beam)
+    rho_de = tensile.de_density(sample, density)
+    if max_strain is None:
+        max_strain = 5e-3 if breaking else 3e-4
+    max_strain = tensile._positive("max strain", max_strain)
+    if max_steps is not None and int(max_steps) < 1:
+        raise ValueError(f"max steps must be >= 1, got {max_steps!r}")
+    young, lam = float(beam.young), float(beam.radius_ratio)
+    dt, dtc = stability.time_step(sample, young, lam, rho_de, dt_fraction)
+    static = statics.tensile(sample, young, lam)
+    lx = float(sample.extent()[0])
+    rho = rho_de * sample.de_volume.sum() / sample.volume
+    c0 = math.sqrt(static.young / rho)
+    t_eq = tensile.EQUILIBRIUM_TRANSITS * lx / c0
+    if ramp_time is None:
+        ramp_time = t_eq if protocol == "static" else 0.0
+    elif protocol != "static" and ramp_time:
+        raise ValueError(f"a velocity ramp applies to the static protocol only, not {protocol!r}")
+    v_max = rate * lx
+    t_limit = max_strain / rate + 0.5 * ramp_time
+    if max_time is not None:
+        t_limit = min(t_limit, tensile._positive("max time", max_time))
+    n_limit = math.ceil(t_limit / dt)
+    if max_steps is not None:
+        n_limit = min(n_limit, int(max_steps))
+    units = Units.for_sample(sample.mean_radius, sample.de_density)
+    info: dict = {}
+    v0, w0 = tensile.initial_velocity(protocol, sample, units, v_max, static, beam=beam,
+                                      de_density=rho_de, dt_fraction=dt_fraction,
+                                      precision=precision, info=info)
+    return Member(sample=sample, strain_rate=rate, protocol=protocol, beam=beam, density=density,
+                  de_density=rho_de, dt=dt, dt_critical=dtc, static=static, t_eq=t_eq,
+                  wave_speed=c0, lx=lx, rho=rho, ramp_time=float(ramp_time), v_max=v_max,
+                  n_limit=int(n_limit), max_strain=max_strain, max_steps=max_steps,
+                  max_time=max_time, dt_fraction=float(dt_fraction),
+                  v0=np.asarray(v0) * units.velocity, w0=np.asarray(w0) / units.time,
+                  field_info=info, label=label)
+
+
+@dataclasses.dataclass
+class BatchStats:
+    """What a batch cost: lane-steps run (members × steps, padding lanes included),
+    member-steps needed (each member until it stopped), compile and run seconds."""
+
+    lane_steps: int = 0
+    member_steps: int = 0
+    compile_time_s: float = 0.0
+    run_time_s: float = 0.0
+    chunks: int = 0
+    batch_sizes: list = dataclasses.field(default_factory=list)
+    devices: int = 1
+
+    @property
+    def waste(self) -> float:
+        return 1.0 - self.member_steps / max(self.lane_steps, 1)
+
+
+def _pad_geometry(geo: Geometry, n: int, m: int, k: int) -> Geometry:
+    """Pad a geometry to n DEs, m bonds, k table slots (inert padding, see module doc)."""
+    n0, m0 = geo.n_particles, geo.n_bonds
+    dn, dm = n - n0, m - m0
+    r = geo.mean_radius
+
+    def pad(a, count, value):
+        if count == 0:
+            return a
+        fill = jnp.full((count,) + a.shape[1:], value, a.dtype)
+        return jnp.concatenate([a, fill])
+
+    d0 = pad(geo.d0, dm, 0.0)
+    if dm:
+        d0 = d0.at[m0:, 0].set(2.0 * r)
+    table = geo.table
+    # the table indexes the concatenated (i-ends, j-ends) list padded at 2M: re-index it
+    table = jnp.where(table >= m0, table - m0 + m, table)
+    table = jnp.where(geo.table == 2 * m0, 2 * m, table)
+    table = jnp.concatenate([table, jnp.full((n0, k - table.shape[1]), 2 * m, table.dtype)], axis=1)
+    table = pad(table, dn, 2 * m)
+    far = jnp.max(geo.x0[:, 0]) + 10.0 * r
+    x0 = pad(geo.x0, dn, 0.0)
+    if dn:
+        x0 = x0.at[n0:, 0].set(far)
+    return dataclasses.replace(
+        geo, x0=x0, radius=pad(geo.radius, dn, r), xmin=pad(geo.xmin, dn, False),
+        xmax=pad(geo.xmax, dn, False), ymin=pad(geo.ymin, dn, False),
+        ymax=pad(geo.ymax, dn, False), fix_x=pad(geo.fix_x, dn, False),
+        i=pad(geo.i, dm, 0), j=pad(geo.j, dm, 0), d0=d0, L0=pad(geo.L0, dm, 2.0 * r),
+        table=table)
+
+
+def _batched_chunk(state, geo, params, n_bonds0, cfg):
+    return jax.vmap(lambda s, g, p, n: integrate._chunk(s, g, p, n, cfg))(state, geo, params, n_bonds0)
+
+
+_run_batch = jax.jit(_batched_chunk, static_argnames=("cfg",), donate_argnums=(0,))
+_COMPILED: dict = {}
+TRACE_COUNT = {"batch": 0}
+
+
+def _compiled(args, cfg):
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    key = (cfg, tree, tuple((x.shape, str(x.dtype), str(getattr(x, "sharding", ""))) for x in leaves))
+    if key in _COMPILED:
+        return _COMPILED[key], 0.0
+    t0 = time.perf_counter()
+    TRACE_COUNT["batch"] += 1
+    exe = _run_batch.lower(*args, cfg=cfg).compile()
+    if len(_COMPILED) >= 16:
+        _COMPILED.pop(next(iter(_COMPILED)))
+    _COMPILED[key] = exe
+    return exe, time.perf_counter() - t0
+
+
+def _stack(trees):
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *trees)
+
+
+def _take(tree, idx):
+    idx = jnp.asarray(idx)
+    return jax.tree_util.tree_map(lambda x: x[idx], tree)
+
+
+def _place(tree, sharding):
+    if sharding is None:
+        return tree
+    return jax.device_put(tree, sharding)
+
+
+def batch_config(members: list[Member], *, record_every: int | None = None,
+                 records: int | None = None) -> tuple[int, int]:
+    """(stride, records per chunk) the members share: tensile_test's rule for the
+    largest step limit."""
+    n = max(m.n_limit for m in members)
+    stride = int(record_every) if record_every else tensile._stride(n)
+    return stride, int(records) if records else max(1, min(100, math.ceil(n / stride)))
+
+
+def run(members: list[Member], *, breaking: bool = True, precision: str = "float64",
+        reduction: str = "segment_sum", record_every: int | None = None,
+        records: int | None = None, shard: bool = True, early_exit: bool = True,
+        stop_when_broken: bool = True, stop="broken", snapshots: int = 0, devices=None,
+        progress: bool = False) -> tuple[list[tensile.TensileResult], BatchStats]:
+    """Run `members` as one vmapped batch; returns their TensileResults and BatchStats.
+
+    stop: "broken" (`measure.broken_stop`, as tensile_test), "vanished"
+    (`analysis.vanished_stop`) or a callable(history) -> reason | None, checked after every
+    chunk when stop_when_broken and breaking.
+    snapshots: keep up to this many chunk-end snapshots per member (displacement, rotation,
+    bond mask, virial σ_xx), always including the one nearest the UTS and the last.
+    """
+    if not members:
+        return [], BatchStats()
+    from jaxdem import analysis
+    rule = {"broken": measure.broken_stop, "vanished": analysis.vanished_stop}.get(stop, stop)
+    if not callable(rule):
+        raise ValueError(f"unknown stop rule {stop!r}; choose broken, vanished or a callable")
+    wall0 = time.perf_counter()
+    stride, recs = batch_config(members, record_every=record_every, records=records)
+    s0 = members[0].sample
+    units = Units.for_sample(s0.mean_radius, s0.de_density)
+    cfg = integrate.Config(units=units, stride=stride, records=recs, breaking=breaking,
+                           reduction=reduction, precision=precision)
+    dtype = cfg.dtype
+    geos = [make_geometry(m.sample, units, dtype) for m in members]
+    n = max(g.n_particles for g in geos)
+    mb = max(g.n_bonds for g in geos)
+    k = max(g.table.shape[1] for g in geos)
+    geos = [_pad_geometry(g, n, mb, k) for g in geos]
+    states, params = [], []
+    for m, g in zip(members, geos):
+        p = integrate.as_params(Params(beam=m.beam, de_density=m.de_density, dt=m.dt,
+                                       v_max=m.v_max, ramp_time=m.ramp_time))
+        nn = m.sample.n_particles
+        v = np.zeros((n, 2))
+        w = np.zeros(n)
+        v[:nn], w[:nn] = m.v0 / units.velocity, m.w0 * units.time
+        s = rest_state(g, dtype)
+        s = dataclasses.replace(s, v=jnp.asarray(v, dtype), omega=jnp.asarray(w, dtype),
+                                intact=jnp.arange(mb) < m.sample.n_bonds)
+        states.append(integrate.initial_state(s, g, p, cfg))
+        params.append(p)
+    nb0 = [jnp.asarray(m.sample.n_bonds, dtype) for m in members]
+
+    devs = list(devices) if devices is not None else jax.devices()
+    ndev = len(devs) if shard else 1
+    sharding = None
+    if shard and ndev > 1:
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+        sharding = NamedSharding(Mesh(np.array(devs), ("batch",)), PartitionSpec("batch"))
+
+    def bucket(count):
+        return ndev * math.ceil(count / ndev)
+
+    stats = BatchStats(devices=ndev)
+    per_chunk = stride * recs
+    max_chunks = [max(1, math.ceil(m.n_limit / per_chunk)) for m in members]
+    hist = [[] for _ in members]
+    reason = ["max_steps"] * len(members)
+    final = [None] * len(members)
+    snaps = [[] for _ in members]
+    lanes = list(range(len(members)))  # member of each lane
+    lanes += [0] * (bucket(len(lanes)) - len(lanes))
+    live = [True] * len(members) + [False] * (len(lanes) - len(members))  # primary lanes
+    batch = _place((_stack([states[i] for i in lanes]), _stack([geos[i] for i in lanes]),
+                    _stack([params[i] for i in lanes]), jnp.stack([nb0[i] for i in lanes])),
+                   sharding)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=max(max_chunks), unit="chunk", delay=2.0, leave=False)
+    try:
+        chunk = 0
+        while any(live):
+            exe, ct = _compiled(batch, cfg)
+            stats.compile_time_s += ct
+            t0 = time.perf_counter()
+            new_state, h = exe(*batch)
+            jax.block_until_ready(h)
+            stats.run_time_s += time.perf_counter() - t0
+            stats.chunks += 1
+            stats.lane_steps += len(lanes) * per_chunk
+            stats.batch_sizes.append(len(lanes))
+            batch = (new_state,) + batch[1:]
+            h = jax.tree_util.tree_map(np.asarray, h)
+            chunk += 1
+            for lane, i in enumerate(lanes):
+                if not live[lane]:
+                    continue
+                hi = {key: v[lane] for key, v in h.items()}
+                if not all(np.all(np.isfinite(v)) for v in hi.values()):
+                    raise integrate.NonFiniteError(
+                        f"member {i} ({members[i].label or members[i].strain_rate:g}) became "
+                        f"non-finite in chunk {chunk}; nothing was written. Reduce the "
+                        "time-step fraction or check the parameters.")
+                hist[i].append(hi)
+                stats.member_steps += per_chunk
+                if snapshots:
+                    snaps[i].append(_snapshot(new_state, lane, members[i], hi))
+                r = None
+                if stop_when_broken and breaking:
+                    so_far = {key: np.concatenate([c[key] for c in hist[i]]) for key in hi}
+                    r = rule(so_far)
+                if r or chunk >= max_chunks[i]:
+                    reason[i] = r or "max_steps"
+                    final[i] = jax.tree_util.tree_map(lambda x: np.asarray(x[lane]), new_state)
+                    live[lane] = False
+            if bar is not None:
+                bar.update(1)
+            n_live = sum(live)
+            if early_exit and n_live and bucket(n_live) < len(lanes):
+                # compact: the live lanes first, then copies of one of them (ignored)
+                keep = [lane for lane in range(len(lanes)) if live[lane]]
+                order = keep + [keep[0]] * (bucket(n_live) - n_live)
+                batch = _place(_take(batch, order), sharding)
+                lanes = [lanes[j] for j in order]
+                live = [True] * n_live + [False] * (len(order) - n_live)
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - wall0
+    results = []
+    for i, m in enumerate(members):
+        results.append(_result(m, hist[i], final[i], reason[i], stride, units, cfg, stats,
+                               wall / len(members), snaps[i], snapshots))
+    return results, stats
+
+
+def _snapshot(state, lane, member, hist) -> dict:
+    nn, mm = member.sample.n_particles, member.sample.n_bonds
+    return dict(time=float(hist["time"][-1]), u=np.asarray(state.u[lane, :nn]),
+                theta=np.asarray(state.theta[lane, :nn]),
+                intact=np.asarray(state.intact[lane, :mm]))
+
+
+def _result(m: Member, chunks, state, reason, stride, units, cfg, stats, wall, snaps, n_snap):
+    from jaxdem import analysis
+    hist = {key: np.concatenate([c[key] for c in chunks]) for key in chunks[0]}
+    keep = np.arange(1, hist["time"].size + 1) * stride <= max(m.n_limit, stride)
+    if reason == "max_steps" and not keep.all():
+        hist = {key: v[keep] for key, v in hist.items()}
+    n_steps = hist["time"].size * stride
+    if reason == "max_steps":
+        reason = "max_steps" if m.max_steps is not None and m.n_limit == int(m.max_steps) else "limit"
+    nn, mm = m.sample.n_particles, m.sample.n_bonds
+    st = integrate.State(u=jnp.asarray(state.u[:nn]), theta=jnp.asarray(state.theta[:nn]),
+                         v=jnp.asarray(state.v[:nn]), omega=jnp.asarray(state.omega[:nn]),
+                         f=jnp.asarray(state.f[:nn]), tau=jnp.asarray(state.tau[:nn]),
+                         intact=jnp.asarray(state.intact[:mm]), step=jnp.asarray(state.step))
+    scalars = dict(measure.peak(hist), apparent_modulus=measure.apparent_modulus(hist),
+                   broken_ratio=float(hist["broken_ratio"][-1]), n_steps=int(n_steps),
+                   dt=m.dt, dt_critical=m.dt_critical, static_young=m.static.young,
+                   static_poisson=m.static.poisson, t_eq=m.t_eq, wave_speed=m.wave_speed,
+                   compile_time_s=stats.compile_time_s,
+                   step_time_s=stats.run_time_s / max(stats.lane_steps, 1),  # per lane-step
+                   wall_time_s=wall, stop_reason=reason)
+    scalars.update(analysis.equilibrium_scalars(hist, scalars, lx=m.lx, density=m.rho,
+                                                young=m.static.young, t_eq=m.t_eq))
+    scalars.update(m.field_info)
+    b = m.beam
+    config = dict(strain_rate=m.strain_rate, protocol=m.protocol, beam_young=float(b.young),
+                  beam_poisson=float(b.poisson), beam_radius_ratio=float(b.radius_ratio),
+                  beam_strength=float(b.strength), density=m.density, de_density=m.de_density,
+                  breaking=bool(cfg.breaking), max_strain=m.max_strain, max_steps=m.max_steps,
+                  max_time=m.max_time, dt_fraction=m.dt_fraction, precision=cfg.precision,
+                  record_every=stride, ramp_time=m.ramp_time, reduction=cfg.reduction,
+                  v_max=m.v_max, n_particles=nn, n_bonds=mm, label=m.label)
+    res = tensile.TensileResult(history=hist, scalars=scalars, config=config, state=st, units=units)
+    res.snapshots = _pick_snapshots(snaps, n_snap, scalars["time_at_uts"], res, m.sample)
+    return res
+
+
+def _pick_snapshots(snaps, n, t_uts, res, sample):
+    if not n or not snaps:
+        return []
+    from jaxdem import analysis
+    times = np.array([s["time"] for s in snaps])
+    picks = {int(np.argmin(np.abs(times - t_uts))), len(snaps) - 1}
+    for t in np.linspace(times[0], times[-1], max(n - len(picks), 0) + 2)[1:-1]:
+        if len(picks) >= n:
+            break
+        picks.add(int(np.argmin(np.abs(times - t))))
+    out = []
+    for k in sorted(picks)[:n]:
+        s = snaps[k]
+        st = dataclasses.replace(res.state, u=jnp.asarray(s["u"]), theta=jnp.asarray(s["theta"]),
+                                 intact=jnp.asarray(s["intact"]))
+        vir = analysis.virial_of_result(res, sample, st)
+        out.append(dict(time=s["time"], displacement=s["u"] * res.units.length,
+                        rotation=s["theta"], bond_alive=s["intact"], virial_xx=vir[:, 0, 0]))
+    return out

@@ -1,0 +1,187 @@
+"""The heterogeneous initial velocity field (VH, paper §5.3.3) and its diagnostics.
+
+The study's method: a preliminary static-protocol run (velocity ramp over Δt_r = t_eq to
+V_max⁰ = 0.01 m/s, bonds unbreakable: the strain stays ~1e-5) is advanced until the field
+is quasi-stationary, and the velocities and spins recorded there are scaled to the target
+(eq. 19):  v_i(0) = v_i⁰ · V_max / V_x⁰(t_rec).
+
+"Quasi-stationary" is measured, not assumed: the field is recorded at the first history
+record after the ramp that closes a window of one wave transit (L_x/C0) over which the
+force balance σ_Xmin/σ_Xmax stayed within `tolerance` (1 %) of 1. The diagnostic (the
+ratio at the record, its worst deviation over the window, the record's time and strain)
+travels with the field. The preliminary run depends on the sample, the beams and the
+density, not on the target rate, so it is cached: a sweep over rates does it once.
+
+`quasistatic_field` is the alternative from one static solve (jaxdem.statics): V_max times
+the displacement field per unit X_max displacement. `field_difference` compares two fields
+(relative L2 over all DEs, velocities in m/s and spins scaled by r̄ to m/s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxdem import integrate, stability, statics
+from jaxdem.sample.base import Sample
+from jaxdem.state import BeamParams, Params, make_geometry, rest_state
+from jaxdem.units import Units
+
+PRELIMINARY_VELOCITY = 0.01  # V_max⁰ [m/s], the study's
+BALANCE_TOLERANCE = 0.01  # |σ_Xmin/σ_Xmax − 1| for "quasi-stationary"
+EQUILIBRIUM_TRANSITS = 4
+
+
+@dataclasses.dataclass
+class VelocityField:
+    """An initial field per unit X_max velocity, with how it was obtained.
+
+    velocity: (N, 2) [m/s per m/s of V_max]; spin: (N,) [rad/s per m/s]; diagnostics:
+    record_time [s], record_strain, balance (σ_Xmin/σ_Xmax at the record),
+    balance_window_max (max |ratio − 1| over the window), steps, wall_time_s,
+    history (the preliminary run's history).
+    """
+
+    velocity: np.ndarray
+    spin: np.ndarray
+    diagnostics: dict
+
+
+def _key(sample: Sample, beam: BeamParams, de_density: float, *rest) -> str:
+    h = hashlib.sha256()
+    for a in (sample.position, sample.radius, sample.pairs):
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(repr((float(beam.young), float(beam.poisson), float(beam.radius_ratio),
+                   float(de_density)) + tuple(rest)).encode())
+    return h.hexdigest()
+
+
+_CACHE: dict[str, VelocityField] = {}
+
+
+def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
+                        v_max0: float = PRELIMINARY_VELOCITY, tolerance: float = BALANCE_TOLERANCE,
+                        dt_fraction: float = stability.DEFAULT_DT_FRACTION,
+                        precision: str = "float64", max_transits: float = 40.0,
+                        ramp_time: float | None = None, average: bool = False,
+                        cache: bool = True) -> VelocityField:
+    """VH field of `sample` from the study's preliminary run (see the module docstring).
+
+    beam: beam parameters [SI]; de_density: ρ_DE [kg/m³]; v_max0: preliminary X_max
+    velocity [m/s]; tolerance: allowed |σ_Xmin/σ_Xmax − 1|; max_transits: give up (and
+    take the best-balanced window seen) after ramp + this many wave transits; ramp_time:
+    preliminary rise time [s] (default t_eq); average: record the mean field over the
+    balanced window instead of the study's instantaneous field.
+    """
+    key = _key(sample, beam, de_density, v_max0, tolerance, dt_fraction, precision,
+               max_transits, ramp_time, average)
+    if cache and key in _CACHE:
+        return _CACHE[key]
+    import time
+    wall0 = time.perf_counter()
+    young, lam = float(beam.young), float(beam.radius_ratio)
+    dt, _ = stability.time_step(sample, young, lam, de_density, dt_fraction)
+    st = statics.tensile(sample, young, lam)
+    lx = float(sample.extent()[0])
+    rho = de_density * sample.de_volume.sum() / sample.volume
+    transit = lx / math.sqrt(st.young / rho)
+    ramp = EQUILIBRIUM_TRANSITS * transit if ramp_time is None else float(ramp_time)
+    # ≈ 16 records per transit: the window is resolved and the record lands close to it
+    stride = max(1, int(transit / dt / 16))
+    units = Units.for_sample(sample.mean_radius, sample.de_density)
+    cfg = integrate.Config(units=units, stride=stride, records=1, breaking=False,
+                           energies=False, precision=precision)
+    geo = make_geometry(sample, units, cfg.dtype)
+    params = Params(beam=beam, de_density=de_density, dt=dt, v_max=v_max0, ramp_time=ramp)
+    state = integrate.initial_state(rest_state(geo, cfg.dtype), geo, params, cfg)
+    window = max(2, int(math.ceil(transit / (stride * dt))))
+
+    def dev(h):
+        return np.abs(h["stress_xmin"] / np.where(h["stress_xmax"] != 0, h["stress_xmax"], np.nan) - 1.0)
+
+    n_max = int(math.ceil((ramp + max_transits * transit) / dt / stride))
+    n_bonds0 = jnp.asarray(geo.n_bonds, cfg.dtype)
+    params = integrate.as_params(params)
+    exe, _ = integrate.compiled_chunk(state, geo, params, n_bonds0, cfg)
+    recs, vs, ws = [], [], []
+    best = (np.inf, None)
+    for k in range(n_max):
+        state, h = exe(state, geo, params, n_bonds0)
+        recs.append({key: float(np.asarray(v)[-1]) for key, v in h.items()})
+        vs.append(np.array(state.v, np.float64, copy=True))
+        ws.append(np.array(state.omega, np.float64, copy=True))
+        if len(vs) > window:
+            vs.pop(0)
+            ws.pop(0)
+        if len(recs) < window or recs[-window]["time"] < ramp:
+            continue
+        worst = max(abs(r["stress_xmin"] / r["stress_xmax"] - 1.0) for r in recs[-window:])
+        if worst < best[0]:
+            best = (worst, (len(recs), list(vs), list(ws)))
+        if worst <= tolerance:
+            break
+    worst, (n_rec, vs, ws) = best
+    recs = recs[:n_rec]
+    h = {key: np.array([r[key] for r in recs]) for key in recs[0]}
+    d = dev(h)
+    v_rec = float(h["strain_rate"][-1]) * lx  # X_max velocity at the record [m/s]
+    if average:  # mean over the balanced window: the DE-scale vibrations average out
+        v_last, w_last = np.mean(vs, axis=0), np.mean(ws, axis=0)
+    else:  # the study's instantaneous record
+        v_last, w_last = vs[-1], ws[-1]
+    velocity = v_last * units.velocity / v_rec
+    spin = w_last / units.time / v_rec
+    diag = dict(record_time=float(h["time"][-1]), record_strain=float(h["strain"][-1]),
+                balance=float(h["stress_xmin"][-1] / h["stress_xmax"][-1]),
+                balance_window_max=float(worst), balanced=bool(worst <= tolerance),
+                averaged=bool(average), ramp_time=ramp, v_max0=v_max0,
+                steps=int(n_rec * stride), wall_time_s=time.perf_counter() - wall0, history=h)
+    field = VelocityField(velocity=velocity, spin=spin, diagnostics=diag)
+    if cache:
+        if len(_CACHE) > 32:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = field
+    return field
+
+
+def quasistatic_field(sample: Sample, beam: BeamParams | None = None,
+                      static: statics.StaticResult | None = None) -> VelocityField:
+    """V_max × the static displacement field per unit X_max displacement (one solve).
+
+    The static solve pins one u_y to remove the rigid y translation; a loaded sample
+    starting from rest has zero y momentum instead, so the mass-weighted mean v_y is
+    removed (a rigid translation: it changes no stress).
+    """
+    if static is None:
+        beam = BeamParams() if beam is None else beam
+        static = statics.tensile(sample, float(beam.young), float(beam.radius_ratio))
+    delta = static.strain * float(sample.extent()[0])
+    velocity = static.displacement / delta
+    m = sample.radius**3
+    velocity[:, 1] -= np.sum(m * velocity[:, 1]) / m.sum()
+    return VelocityField(velocity=velocity, spin=static.rotation / delta,
+                         diagnostics=dict(balance=static.stress_xmin / static.stress_xmax))
+
+
+def diagnostic_scalars(field: VelocityField) -> dict:
+    """The VH diagnostic as run scalars (prefixed vh_)."""
+    d = field.diagnostics
+    return dict(vh_record_time=d["record_time"], vh_record_strain=d["record_strain"],
+                vh_balance=d["balance"], vh_balance_window_max=d["balance_window_max"],
+                vh_balanced=bool(d["balanced"]), vh_preliminary_steps=d["steps"],
+                vh_preliminary_wall_s=d["wall_time_s"])
+
+
+def field_difference(a: VelocityField, b: VelocityField, length: float) -> dict:
+    """Relative L2 differences ‖a − b‖/‖b‖: of v_x, v_y, the spins (× `length`, e.g. r̄)."""
+    def rel(x, y):
+        return float(np.linalg.norm(x - y) / np.linalg.norm(y))
+    return dict(vx=rel(a.velocity[:, 0], b.velocity[:, 0]),
+                vy=rel(a.velocity[:, 1], b.velocity[:, 1]),
+                spin=rel(a.spin * length, b.spin * length),
+                all=rel(np.concatenate([a.velocity.ravel(), a.spin * length]),
+                        np.concatenate([b.velocity.ravel(), b.spin * length])))

@@ -1,0 +1,273 @@
+"""Strain-rate sweeps: `sweep(samples, rates, protocol, beams=, densities=)`.
+
+The members (every sample × beam × density × rate) are prepared on the host, grouped
+into batches that can share one compiled step — close step limits (within `group_ratio`),
+similar sizes (padding ≤ 25 %), at most `max_batch` — and each batch runs vmapped and
+sharded over the devices (`jaxdem.batch`). Per run the scalars of `tensile_test`, the
+equilibrium diagnostics, the breakage at the UTS and at vanishing stress, and the
+fragments of the final bond graph are collected; per series (one sample, beam set and
+density over rates) Kimberley's law is fitted, and once over all runs with the §7.1
+normalisation (ε̇0 ∝ 1/√ρ, 1/√E).
+
+Files: one HDF5 sweep file (root attrs format="jaxdem-sweep", version=1, the fits as
+JSON; a group `runs/NNNN` per member laid out as a DESIGN §4 run file: its attrs,
+`history/*`, `snapshots/NNNN/*`, plus `fragments/sizes`) and a tidy CSV, one row per run.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from jaxdem import analysis, batch, io
+from jaxdem.kimberley import KimberleyFit, fit_kimberley
+from jaxdem.sample.base import Sample
+from jaxdem.state import BeamParams
+
+DEFAULT_RATES = (1e5, 1e6, 1e7, 1e8)
+SWEEP_FORMAT = "jaxdem-sweep"
+
+TABLE_KEYS = ("run", "label", "batch", "protocol", "strain_rate", "n_particles", "n_bonds",
+              "void_fraction", "beam_young", "beam_poisson", "beam_radius_ratio",
+              "beam_strength", "density", "de_density", "static_young", "static_poisson",
+              "uts", "strain_at_uts", "strain_rate_at_uts", "time_at_uts", "apparent_modulus",
+              "broken_at_uts", "broken_at_null", "broken_final", "strain_at_null",
+              "fragments", "components", "loose", "largest_fraction", "t_eq",
+              "t_fail_over_t_eq", "equilibrium_rate_max", "balance_at_uts",
+              "balance_max_deviation", "vh_balance", "vh_balance_window_max", "vh_record_strain",
+              "n_steps", "dt", "stop_reason", "wall_time_s", "sample_file", "sample_sha256")
+
+
+@dataclasses.dataclass
+class SweepResult:
+    runs: list  # TensileResult per member (with .snapshots and .fragments)
+    table: list[dict]  # tidy per-run scalars (TABLE_KEYS)
+    fits: dict  # series label -> KimberleyFit; "collapsed" -> the §7.1 fit over all runs
+    stats: list  # BatchStats per batch
+    wall_time_s: float
+    h5_path: Path | None = None
+    csv_path: Path | None = None
+
+
+def _as_samples(samples, labels):
+    from jaxdem import defaults
+    if samples is None:
+        samples = [defaults.sample_path("porous")]
+    if isinstance(samples, (str, Path, Sample)):
+        samples = [samples]
+    out = []
+    for k, s in enumerate(samples):
+        if isinstance(s, Sample):
+            out.append((s, labels[k] if labels else f"sample{k}", "", ""))
+        else:
+            p = Path(s)
+            out.append((io.read_sample(p), labels[k] if labels else p.stem, str(p), io.sha256(p)))
+    return out
+
+
+def group(members: list, group_ratio: float = 3.0, max_batch: int = 16) -> list[list[int]]:
+    """Indices of members that share a batch (close step limits and sizes)."""
+    order = sorted(range(len(members)), key=lambda i: (members[i].n_limit, members[i].sample.n_particles))
+    groups, cur = [], []
+    for i in order:
+        m = members[i]
+        if cur:
+            first = members[cur[0]]
+            sizes = [members[j].sample.n_particles for j in cur] + [m.sample.n_particles]
+            if (m.n_limit > group_ratio * first.n_limit or len(cur) >= max_batch
+                    or max(sizes) > 1.25 * min(sizes)):
+                groups.append(cur)
+                cur = []
+        cur.append(i)
+    if cur:
+        groups.append(cur)
+    return groups
+
+
+def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
+          beams: list[BeamParams] | None = None, densities: list | None = None,
+          labels: list[str] | None = None, out=None, csv_path=None,
+          group_ratio: float = 3.0, max_batch: int = 16, shard: bool = True,
+          early_exit: bool = True, snapshots: int = 0, fragment_min: int = analysis.FRAGMENT_MIN_DE,
+          breaking: bool = True, precision: str = "float64", record_every: int | None = None,
+          stop_when_broken: bool = True, stop="vanished", progress: bool = False,
+          **options) -> SweepResult:
+    """Run the tensile test for every sample × beam × density × rate.
+
+    samples: Sample(s) or file path(s) (default: the embedded porous sample); rates [1/s];
+    protocol: static | linear | quasistatic | heterogeneous; beams: BeamParams list
+    (default Table 2); densities: dense-material densities [kg/m³] (None: the sample's);
+    out / csv_path: HDF5 sweep file and CSV to write (csv_path defaults to out with .csv);
+    snapshots: per-run snapshots kept (with virial σ_xx); stop: "vanished" (default: run on
+    until twice the time at which σ̄ first vanished), "broken" (tensile_test's rule); options: max_strain, max_steps,
+    max_time, dt_fraction, ramp_time (as for tensile_test).
+    """
+    wall0 = time.perf_counter()
+    rates = [float(r) for r in np.atleast_1d(rates)]
+    if not rates:
+        raise ValueError("no strain rates given")
+    beams = list(beams) if beams else [BeamParams()]
+    densities = list(densities) if densities else [None]
+    samp = _as_samples(samples, labels)
+    members, meta = [], []
+    for (s, label, path, sha) in samp:
+        for bi, b in enumerate(beams):
+            for density in densities:
+                for rate in rates:
+                    members.append(batch.prepare(s, strain_rate=rate, protocol=protocol, beam=b,
+                                                 density=density, breaking=breaking,
+                                                 precision=precision, label=label, **options))
+                    meta.append(dict(label=label, sample_file=path or "in-memory",
+                                     sample_sha256=sha, beam_index=bi, density_arg=density))
+    runs, stats = [None] * len(members), []
+    for g, idx in enumerate(group(members, group_ratio, max_batch)):
+        res, st = batch.run([members[i] for i in idx], breaking=breaking, precision=precision,
+                            record_every=record_every, shard=shard, early_exit=early_exit,
+                            stop_when_broken=stop_when_broken, stop=stop, snapshots=snapshots,
+                            progress=progress)
+        stats.append(st)
+        for i, r in zip(idx, res):
+            r.batch = g
+            runs[i] = r
+    table = []
+    for k, (m, r, mt) in enumerate(zip(members, runs, meta)):
+        fr = analysis.fragment_stats(m.sample.n_particles, m.sample.pairs,
+                                     np.asarray(r.state.intact), fragment_min)
+        r.fragments = fr
+        row = dict(run=k, label=mt["label"], batch=r.batch, void_fraction=m.sample.void_fraction(),
+                   density=m.rho, sample_file=mt["sample_file"], sample_sha256=mt["sample_sha256"])
+        row.update({key: v for key, v in r.config.items() if key in TABLE_KEYS and key not in row})
+        row.update({key: v for key, v in r.scalars.items() if key in TABLE_KEYS})
+        row.update({key: v for key, v in fr.items() if key != "sizes"})
+        table.append({key: _plain(row.get(key, float("nan"))) for key in TABLE_KEYS})
+    fits = fit_series(table)
+    result = SweepResult(runs=runs, table=table, fits=fits, stats=stats,
+                         wall_time_s=time.perf_counter() - wall0)
+    if out:
+        result.h5_path = write_sweep(result, out)
+        result.csv_path = write_csv(table, csv_path or Path(out).with_suffix(".csv"))
+    elif csv_path:
+        result.csv_path = write_csv(table, csv_path)
+    return result
+
+
+def _plain(v):
+    if isinstance(v, (np.floating, np.integer, np.bool_)):
+        return v.item()
+    return v
+
+
+def series_key(row: dict) -> str:
+    return (f"{row['label']} E_B={row['beam_young']:.4g} sB={row['beam_strength']:.4g} "
+            f"lam={row['beam_radius_ratio']:.3g} rho={row['density']:.5g}")
+
+
+def fit_series(table: list[dict]) -> dict:
+    """Kimberley fit per series (≥ 2 rates), and "collapsed": all runs with ε̇ normalised
+    by √(ρ/ρ*) √(E/E*) (the first series is the reference)."""
+    import warnings
+    fits = {}
+    series: dict[str, list[dict]] = {}
+    for row in table:
+        series.setdefault(series_key(row), []).append(row)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # covariance warnings for 2-point series
+        for key, rows in series.items():
+            if len({r["strain_rate"] for r in rows}) >= 2:
+                try:
+                    fits[key] = fit_kimberley([r["strain_rate"] for r in rows], [r["uts"] for r in rows])
+                except (ValueError, RuntimeError):
+                    pass
+        if len(series) > 1 and len({r["strain_rate"] for r in table}) >= 2:
+            try:
+                fits["collapsed"] = fit_kimberley(
+                    [r["strain_rate"] for r in table], [r["uts"] for r in table],
+                    density=[r["density"] for r in table], young=[r["static_young"] for r in table])
+            except (ValueError, RuntimeError):
+                pass
+    return fits
+
+
+def write_csv(table: list[dict], path) -> Path:
+    path = Path(path)
+    with io.atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(TABLE_KEYS))
+        w.writeheader()
+        for row in table:
+            w.writerow({k: ("" if isinstance(v, float) and not math.isfinite(v) else v)
+                        for k, v in row.items()})
+    return path
+
+
+def write_sweep(result: SweepResult, path) -> Path:
+    """Write the sweep file atomically (layout in the module docstring)."""
+    from jaxdem import __version__
+    path = Path(path)
+    with io.atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"] = SWEEP_FORMAT
+        f.attrs["version"] = io.VERSION
+        f.attrs["package_version"] = __version__
+        f.attrs["n_runs"] = len(result.runs)
+        f.attrs["wall_time_s"] = result.wall_time_s
+        f.attrs["fits"] = json.dumps({k: v.as_dict() for k, v in result.fits.items()})
+        for k, (r, row) in enumerate(zip(result.runs, result.table)):
+            g = f.create_group(f"runs/{k:04d}")
+            attrs = dict(r.config)
+            attrs.update(r.scalars)
+            attrs.update({key: row[key] for key in ("fragments", "components", "loose",
+                                                    "largest_fraction", "sample_file",
+                                                    "sample_sha256", "void_fraction", "batch")})
+            attrs["density_material"] = row["density"]
+            g.attrs["format"] = io.RUN_FORMAT
+            g.attrs["version"] = io.VERSION
+            g.attrs["package_version"] = __version__
+            for key, v in attrs.items():
+                g.attrs[key] = io._attr_value(v)
+            for key, v in r.history.items():
+                g.create_dataset(f"history/{key}", data=np.asarray(v))
+            g.create_dataset("fragments/sizes", data=np.asarray(r.fragments["sizes"], np.int64))
+            snaps = list(getattr(r, "snapshots", []) or [])
+            if not snaps:  # the final state, as write_run_file stores it
+                snaps = [dict(time=float(r.history["time"][-1]),
+                              displacement=np.asarray(r.state.u) * r.units.length,
+                              rotation=np.asarray(r.state.theta),
+                              bond_alive=np.asarray(r.state.intact))]
+            for n, snap in enumerate(snaps):
+                sg = g.create_group(f"snapshots/{n:04d}")
+                for key, v in snap.items():
+                    if key == "time":
+                        sg.attrs["time"] = float(v)
+                    else:
+                        sg.create_dataset(key, data=np.asarray(v))
+    return path
+
+
+def read_sweep(path) -> dict:
+    """{"attrs", "fits", "runs": [{"attrs", "history", "snapshots", "fragments"}]}."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: no such file")
+    with h5py.File(path, "r") as f:
+        fmt = f.attrs.get("format", b"")
+        fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
+        if fmt != SWEEP_FORMAT:
+            raise ValueError(f"{path}: not a {SWEEP_FORMAT} file (format {fmt!r})")
+        runs = []
+        for name in sorted(f.get("runs", {})):
+            g = f["runs"][name]
+            snaps = []
+            for sn in sorted(g.get("snapshots", {})):
+                sg = g["snapshots"][sn]
+                snaps.append(dict({k: sg[k][...] for k in sg}, time=float(sg.attrs.get("time", np.nan))))
+            runs.append(dict(attrs={k: (v.decode() if isinstance(v, bytes) else v) for k, v in g.attrs.items()},
+                             history={k: g["history"][k][...] for k in g["history"]},
+                             snapshots=snaps,
+                             fragments=g["fragments/sizes"][...] if "fragments" in g else None))
+        return dict(attrs=dict(f.attrs), fits=json.loads(f.attrs.get("fits", "{}")), runs=runs)
