@@ -104,10 +104,13 @@ def dynamic_modulus(sample: Sample, *, beam: BeamParams = BeamParams(), strain: 
 
 
 def gradient_memory(objective: DynamicModulus, log_params) -> dict:
-    """Compiled temporary memory [bytes] of the value and of `jax.grad` (XLA's estimate)."""
+    """Compiled temporary memory [bytes] of the value and of `jax.grad` (XLA's estimate),
+    with the compiled gradient under "grad_fn"."""
     x = jnp.asarray(log_params, jnp.float64)
     out = {}
     for name, f in (("value", objective.fn), ("grad", jax.grad(objective.fn))):
-        mem = jax.jit(f).lower(x).compile().memory_analysis()
+        exe = jax.jit(f).lower(x).compile()
+        mem = exe.memory_analysis()
         out[name] = int(mem.temp_size_in_bytes) if mem is not None else -1
+        out[name + "_fn"] = exe
     return out
