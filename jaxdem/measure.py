@@ -27,18 +27,22 @@ def peak(history: dict) -> dict:
                 strain_rate_at_uts=float(history["strain_rate"][k]), time_at_uts=float(history["time"][k]))
 
 
-def broken_stop(history: dict, drop: float = 0.01, settle: int = 10) -> str | None:
-    """'broken' once σ̄ has fallen below `drop`·UTS after the peak and the broken ratio has
-    not changed over the last `settle` records (and at least 10 % of the records)."""
+def broken_stop(history: dict, drop: float = 0.01, settle: int = 10,
+                settle_tol: float = 0.01) -> str | None:
+    """'broken' once, after the peak, σ̄ averaged over the last `settle` records has fallen
+    below `drop`·UTS and the broken ratio has grown by less than `settle_tol` (relative)
+    over them. After fracture σ̄ rings about zero and loose DEs near the cracks keep
+    breaking a few bonds, so the average over a window (one t_eq in `tensile_test`) and a
+    relative tolerance make "has vanished and no longer changes" decidable."""
     sig, br = history["stress"], history["broken_ratio"]
-    if br[-1] <= 0 or sig.size < 2:
+    n = max(int(settle), 3)
+    if br[-1] <= 0 or sig.size < n + 1:
         return None
     k = int(np.argmax(sig))
     uts = sig[k]
-    if uts <= 0 or k == sig.size - 1 or sig[-1] >= drop * uts:
+    if uts <= 0 or sig.size - 1 - k < n:
         return None
-    n = max(settle, sig.size // 10)
-    if sig.size - k < n or np.ptp(br[-n:]) > 0:
+    if abs(sig[-n:].mean()) >= drop * uts or br[-1] - br[-n] > settle_tol * br[-1]:
         return None
     return "broken"
 

@@ -162,7 +162,7 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
 
     def stop(h):
         if stop_when_broken and breaking:
-            return measure.broken_stop(h)
+            return measure.broken_stop(h, settle=max(10, math.ceil(t_eq / (stride * dt))))
         return None
 
     traj = integrate.simulate(state, geo, params, cfg, n_limit, stop=stop, progress=progress)
