@@ -7,14 +7,53 @@ Chord d = d0 + (u_j − u_i), L = |d|, e = d/L, n = (−e_y, e_x); chord rotatio
 
 N = (E A / L0)(L − L0); M_i = (2EI/L0)(2φ_i + φ_j); M_j = (2EI/L0)(φ_i + 2φ_j);
 V = (M_i + M_j)/L; force on j: F_j = −N e + V n, on i: −F_j; moments −M_i on i, −M_j on j.
-The extension is computed cancellation-free as (2 d0·du + du·du)/(L + L0), so float32
-keeps the strain signal of small displacements (PERFORMANCE-NOTES.md).
+
+Round-off: the extension is computed cancellation-free as (2 d0·du + du·du)/(L + L0)
+and the chord cross product as d0 × du (d0 × d0 = 0), so float32 keeps the strain and
+rotation signal of small displacements (PERFORMANCE-NOTES.md). β uses `atan2`, an
+octant-reduced polynomial (|error| ≤ 4.5e-16 rad on (−π, π], relative ≤ 5e-16)
+that vectorises: XLA lowers `jnp.arctan2` to a scalar libm call (≈ 15 ns a bond on CPU).
+
+`bond_law` is the hot path: elementwise on struct-of-arrays inputs (any shape), no dot
+products, so XLA fuses it into a few loops; `forces`/`energy` are the one-bond API.
 """
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
+
+# atan(z)/z = Σ c_k z^(2k) on |z| ≤ tan(π/8): least-squares on Chebyshev nodes in 40-digit
+# arithmetic (mpmath); max |z·P(z²) − atan z| = 5.6e-17 there.
+_ATAN_COEF = (1.0, -0.3333333333332858, 0.19999999998882076, -0.14285714182978565,
+              0.11111106255995819, -0.09090774712795827, 0.07689975128569665,
+              -0.06640410811535268, 0.056892235017660546, -0.043504452574300106,
+              0.021163217481242648)
+_TAN_PI_8 = math.tan(math.pi / 8)
+
+
+def atan2(y, x):
+    """atan2(y, x) in (−π, π] without a libm call: reduce to t = y/x or −x/y (|t| ≤ 1),
+    then t > tan(π/8) by atan t = ±π/4 + atan z, z = (t ∓ 1)/(1 ± t), all in one signed
+    division (so the derivative at y = 0 is 1/x, as it must be for the statics Jacobian),
+    and an 11-term odd polynomial. Matches `jnp.arctan2` to ≤ 4.5e-16 rad in float64
+    (relative ≤ 2e-16 near 0); atan2(0, 0) = 0."""
+    steep = jnp.abs(y) > jnp.abs(x)
+    num = jnp.where(steep, -x, y)
+    den = jnp.where(steep, y, x)
+    big = jnp.abs(num) > _TAN_PI_8 * jnp.abs(den)
+    s = jnp.where((num < 0) == (den < 0), 1.0, -1.0).astype(num.dtype)  # sign of t
+    z = (jnp.where(big, num - s * den, num)
+         / jnp.where(big, den + s * num, jnp.where(den == 0, 1.0, den).astype(den.dtype)))
+    w = z * z
+    p = _ATAN_COEF[-1]
+    for c in _ATAN_COEF[-2::-1]:
+        p = p * w + c
+    base = jnp.where(steep, jnp.copysign(math.pi / 2, y),
+                     jnp.where(x < 0, jnp.copysign(math.pi, y), 0.0))
+    return (base + jnp.where(big, s * (math.pi / 4), 0.0)) + z * p
 
 
 def section(radius_ratio, mean_radius):
@@ -23,32 +62,49 @@ def section(radius_ratio, mean_radius):
     return rb, jnp.pi * rb**2, 0.25 * jnp.pi * rb**4
 
 
-def _kinematics(d0, du, L0, theta_i, theta_j):
-    d = d0 + du
-    L = jnp.sqrt(d[0] ** 2 + d[1] ** 2)
-    ext = (2.0 * jnp.dot(d0, du) + jnp.dot(du, du)) / (L + L0)
-    beta = jnp.arctan2(d0[0] * d[1] - d0[1] * d[0], jnp.dot(d0, d))
-    return d, L, ext, theta_i - beta, theta_j - beta
+def kinematics(d0x, d0y, L0, dux, duy):
+    """(d_x, d_y, L, L − L0, β) of a chord, elementwise."""
+    dx, dy = d0x + dux, d0y + duy
+    L = jnp.sqrt(dx * dx + dy * dy)
+    ext = (2.0 * (d0x * dux + d0y * duy) + (dux * dux + duy * duy)) / (L + L0)
+    beta = atan2(d0x * duy - d0y * dux, d0x * dx + d0y * dy)
+    return dx, dy, L, ext, beta
+
+
+def bond_law(d0x, d0y, L0, dux, duy, theta_i, theta_j, k_axial, k_bend):
+    """Closed-form loads, elementwise over bonds: (F_jx, F_jy, M_i, M_j, N).
+
+    k_axial = E A / L0, k_bend = 2 E I / L0 (per bond or scalar)."""
+    dx, dy, L, ext, beta = kinematics(d0x, d0y, L0, dux, duy)
+    phi_i, phi_j = theta_i - beta, theta_j - beta
+    N = k_axial * ext
+    M_i = k_bend * (2.0 * phi_i + phi_j)
+    M_j = k_bend * (phi_i + 2.0 * phi_j)
+    inv_L = 1.0 / L
+    V = (M_i + M_j) * inv_L
+    # F_j = −N e + V n with e = d/L, n = (−e_y, e_x)
+    return (-N * dx - V * dy) * inv_L, (V * dx - N * dy) * inv_L, M_i, M_j, N
+
+
+def bond_energy_law(d0x, d0y, L0, dux, duy, theta_i, theta_j, k_axial, k_bend):
+    """Bond energy U, elementwise over bonds."""
+    _, _, _, ext, beta = kinematics(d0x, d0y, L0, dux, duy)
+    phi_i, phi_j = theta_i - beta, theta_j - beta
+    return 0.5 * k_axial * ext**2 + k_bend * (phi_i**2 + phi_i * phi_j + phi_j**2)
 
 
 def energy(d0, du, L0, theta_i, theta_j, EA, EI):
     """Bond energy U of one beam (test oracle: forces are −∇U)."""
-    _, _, ext, phi_i, phi_j = _kinematics(d0, du, L0, theta_i, theta_j)
-    return 0.5 * EA / L0 * ext**2 + 2.0 * EI / L0 * (phi_i**2 + phi_i * phi_j + phi_j**2)
+    return bond_energy_law(d0[0], d0[1], L0, du[0], du[1], theta_i, theta_j, EA / L0,
+                           2.0 * EI / L0)
 
 
 def forces(d0, du, L0, theta_i, theta_j, EA, EI):
     """Closed form for one beam: (F_j (2,), M_i, M_j, N). F_i = −F_j; moments on the
     DEs are −M_i and −M_j."""
-    d, L, ext, phi_i, phi_j = _kinematics(d0, du, L0, theta_i, theta_j)
-    N = EA / L0 * ext
-    c = 2.0 * EI / L0
-    M_i = c * (2.0 * phi_i + phi_j)
-    M_j = c * (phi_i + 2.0 * phi_j)
-    V = (M_i + M_j) / L
-    e = d / L
-    n = jnp.stack([-e[1], e[0]])
-    return -N * e + V * n, M_i, M_j, N
+    fx, fy, M_i, M_j, N = bond_law(d0[0], d0[1], L0, du[0], du[1], theta_i, theta_j,
+                                   EA / L0, 2.0 * EI / L0)
+    return jnp.stack([fx, fy]), M_i, M_j, N
 
 
 bond_forces = jax.vmap(forces, in_axes=(0, 0, 0, 0, 0, None, None))

@@ -1,10 +1,12 @@
 """Beam forces of all bonds, masked breaking, and their reduction onto the DEs.
 
-Bonds are one vmapped closed-form function (`jaxdem.beam`). The per-end contributions
-[fx, fy, moment] are concatenated (i-ends then j-ends, shape (2M, 3)) and reduced onto the
-DEs either by `segment_sum` (a scatter-add) or by gathering through the padded
-per-particle table (no scatter). Breaking is a mask: a bond whose σ_eq exceeds σ_B^f is
-switched off for good at the step it happens and carries nothing from then on.
+Bonds are evaluated struct-of-arrays (`beam.bond_law` on (M,) columns: no per-bond
+vectors, no dot products), so XLA fuses the law into a few vectorised loops. The bond-end
+contributions [fx, fy, moment] (i-ends then j-ends) are reduced onto the DEs component by
+component, either by `segment_sum` (a scatter-add; serial on CPU) or by gathering
+through the padded per-particle table `geo.table` (no scatter; XLA splits it over the
+cores). Breaking is a mask: a bond whose σ_eq exceeds σ_B^f is switched off for good at
+the step it happens and carries nothing from then on.
 """
 
 from __future__ import annotations
@@ -18,19 +20,58 @@ from jaxdem.state import Geometry
 REDUCTIONS = ("segment_sum", "table")
 
 
+def _stiffness(geo: Geometry, coef):
+    """Per-bond k_axial = EA/L0, k_bend = 2EI/L0 (precomputed in `Coef` when present)."""
+    ka = getattr(coef, "k_axial", None)
+    kb = getattr(coef, "k_bend", None)
+    if ka is None or kb is None:
+        ka, kb = coef.EA / geo.L0, 2.0 * coef.EI / geo.L0
+    return ka, kb
+
+
+def bond_columns(u, theta, intact, geo: Geometry, coef, breaking: bool):
+    """Masked per-bond loads as columns (F_jx, F_jy, M_i, M_j) (M,), the new intact mask
+    and N (unmasked). F_i = −F_j; moments on the DEs are −M_i, −M_j."""
+    ux, uy = u[:, 0], u[:, 1]
+    i, j = geo.i, geo.j
+    ka, kb = _stiffness(geo, coef)
+    fx, fy, Mi, Mj, N = beam.bond_law(geo.d0[:, 0], geo.d0[:, 1], geo.L0,
+                                      ux[j] - ux[i], uy[j] - uy[i], theta[i], theta[j], ka, kb)
+    if breaking:  # σ_eq of equivalent_stress_2d, with reciprocals instead of divisions
+        sigma = N * (1.0 / coef.A) + jnp.maximum(jnp.abs(Mi), jnp.abs(Mj)) * (coef.rb / coef.I)
+        intact = intact & (jnp.maximum(sigma, 0.0) <= coef.strength)
+    zero = jnp.zeros((), u.dtype)
+    mask = lambda x: jnp.where(intact, x, zero)  # noqa: E731  (one shared mask, fused)
+    return (mask(fx), mask(fy), mask(Mi), mask(Mj)), intact, N
+
+
 def bond_end_loads(u, theta, intact, geo: Geometry, coef, breaking: bool):
-    """(2M, 3) loads [fx, fy, moment] of every bond end, the new intact mask, and N, M."""
-    du = u[geo.j] - u[geo.i]
-    Fj, Mi, Mj, N = beam.bond_forces(geo.d0, du, geo.L0, theta[geo.i], theta[geo.j],
-                                     coef.EA, coef.EI)
-    if breaking:
-        s = beam.equivalent_stress_2d(N, Mi, Mj, coef.A, coef.I, coef.rb)
-        intact = intact & (s <= coef.strength)
-    w = intact.astype(u.dtype)
-    Fj = Fj * w[:, None]
-    end_i = jnp.concatenate([-Fj, -(Mi * w)[:, None]], axis=1)
-    end_j = jnp.concatenate([Fj, -(Mj * w)[:, None]], axis=1)
+    """(2M, 3) loads [fx, fy, moment] of every bond end (i-ends then j-ends) and the new
+    intact mask."""
+    (fx, fy, Mi, Mj), intact, _ = bond_columns(u, theta, intact, geo, coef, breaking)
+    end_i = jnp.stack([-fx, -fy, -Mi], axis=1)
+    end_j = jnp.stack([fx, fy, -Mj], axis=1)
     return jnp.concatenate([end_i, end_j], axis=0), intact
+
+
+def _ends(a_i, a_j, pad: bool):
+    parts = [a_i, a_j] + ([jnp.zeros((1,), a_i.dtype)] if pad else [])
+    return jnp.concatenate(parts)
+
+
+def reduce_columns(columns, geo: Geometry, reduction: str):
+    """Sum per-bond columns (F_jx, F_jy, M_i, M_j) onto the DEs: f (N, 2), tau (N,)."""
+    fx, fy, Mi, Mj = columns
+    ends = ((-fx, fx), (-fy, fy), (-Mi, -Mj))
+    if reduction == "segment_sum":
+        ids = jnp.concatenate([geo.i, geo.j])
+        sx, sy, sm = (jax.ops.segment_sum(_ends(a, b, False), ids, num_segments=geo.n_particles)
+                      for a, b in ends)
+    elif reduction == "table":  # geo.table indexes the concatenated ends, padded with 2M
+        sx, sy, sm = (_ends(a, b, True)[geo.table].sum(axis=1) for a, b in ends)
+    else:
+        raise ValueError(f"unknown reduction {reduction!r}; choose one of {REDUCTIONS}")
+    return jnp.stack([sx, sy], axis=1), sm
 
 
 def reduce_to_particles(loads, geo: Geometry, reduction: str):
@@ -48,13 +89,16 @@ def reduce_to_particles(loads, geo: Geometry, reduction: str):
 def particle_forces(u, theta, intact, geo: Geometry, coef, breaking: bool,
                     reduction: str = "segment_sum"):
     """Beam force (N, 2) and moment (N,) on every DE, and the updated intact mask."""
-    loads, intact = bond_end_loads(u, theta, intact, geo, coef, breaking)
-    out = reduce_to_particles(loads, geo, reduction)
-    return out[:, :2], out[:, 2], intact
+    columns, intact, _ = bond_columns(u, theta, intact, geo, coef, breaking)
+    f, tau = reduce_columns(columns, geo, reduction)
+    return f, tau, intact
 
 
 def strain_energy(u, theta, intact, geo: Geometry, coef):
     """Σ U over intact bonds (internal units)."""
-    du = u[geo.j] - u[geo.i]
-    U = beam.bond_energy(geo.d0, du, geo.L0, theta[geo.i], theta[geo.j], coef.EA, coef.EI)
+    ux, uy = u[:, 0], u[:, 1]
+    i, j = geo.i, geo.j
+    ka, kb = _stiffness(geo, coef)
+    U = beam.bond_energy_law(geo.d0[:, 0], geo.d0[:, 1], geo.L0, ux[j] - ux[i], uy[j] - uy[i],
+                             theta[i], theta[j], ka, kb)
     return jnp.sum(jnp.where(intact, U, 0.0))

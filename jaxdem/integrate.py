@@ -80,6 +80,8 @@ class Coef:
     dt: jax.Array
     v_max: jax.Array
     ramp_time: jax.Array
+    k_axial: jax.Array  # (M,) E A / L0 per bond (hoisted out of the step)
+    k_bend: jax.Array  # (M,) 2 E I / L0 per bond
 
 
 def coefficients(params: Params, geo: Geometry, units: Units, dtype) -> Coef:
@@ -93,7 +95,8 @@ def coefficients(params: Params, geo: Geometry, units: Units, dtype) -> Coef:
                 A=A, I=I, rb=rb,
                 strength=c(params.beam.strength) / units.pressure,
                 dt=c(params.dt) / units.time, v_max=c(params.v_max) / units.velocity,
-                ramp_time=c(params.ramp_time) / units.time)
+                ramp_time=c(params.ramp_time) / units.time,
+                k_axial=E * A / geo.L0, k_bend=2.0 * E * I / geo.L0)
 
 
 def step(state: State, geo: Geometry, coef: Coef, cfg: Config) -> State:
