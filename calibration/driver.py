@@ -247,19 +247,22 @@ def calibrate(sample: Sample, targets: Targets = Targets(), *, beam: BeamParams 
     nu_b, lam0 = float(beam.poisson), float(beam.radius_ratio)
     n_p = 2 if fit_lambda else 1
 
-    def unpack(x):
-        return jnp.exp(x[0]), (jnp.exp(x[1]) if fit_lambda else lam0)
+    lam_arg = jnp.asarray(lam0)  # traced, so XLA does not constant-fold the assembly
 
-    def outputs(x):
-        r = model.response(*unpack(x))
+    def unpack(x, lam=lam0):
+        return jnp.exp(x[0]), (jnp.exp(x[1]) if fit_lambda else lam)
+
+    def outputs(x, lam):
+        r = model.response(*unpack(x, lam))
         return jnp.stack([r[k] for k in keys]), r
 
     t_star = jnp.asarray([tgt[k] for k in keys])
-    value_fn = jax.jit(lambda x: outputs(x)[1])
-    jac_fn = jax.jit(jax.jacfwd(lambda x: jnp.log(outputs(x)[0] / t_star)))
     x0 = jnp.log(jnp.asarray([float(beam.young), lam0][:n_p]))
-    value_fn = value_fn.lower(x0).compile()  # compile outside the timed evaluations
-    jac_fn = jac_fn.lower(x0).compile()
+    # compiled outside the timed evaluations
+    value_c = jax.jit(lambda x, lam: outputs(x, lam)[1]).lower(x0, lam_arg).compile()
+    jac_c = jax.jit(jax.jacfwd(lambda x, lam: jnp.log(outputs(x, lam)[0] / t_star))).lower(x0, lam_arg).compile()
+    value_fn = lambda x: value_c(x, lam_arg)  # noqa: E731
+    jac_fn = lambda x: jac_c(x, lam_arg)  # noqa: E731
 
     def forward1(x):
         out, dt = _timed(value_fn, x)
@@ -294,11 +297,15 @@ def calibrate(sample: Sample, targets: Targets = Targets(), *, beam: BeamParams 
     mk = lambda s: BeamParams(young=young_b, poisson=nu_b, radius_ratio=lam, strength=s)  # noqa: E731
     last = {}
 
-    def surrogate(xs):  # first-failure σ_1 [Pa], a function of log σ_B^f (E_B, λ fixed)
-        return jnp.exp(xs[0]) * model.response(young_b, lam)["strength_ratio"]
+    fixed = (jnp.asarray(young_b), jnp.asarray(lam))  # traced (no constant folding)
 
-    sur_val = jax.jit(surrogate).lower(x0[:1]).compile()
-    sur_jac = jax.jit(jax.jacfwd(lambda xs: jnp.log(surrogate(xs))[None])).lower(x0[:1]).compile()
+    def surrogate(xs, eb, lm):  # first-failure σ_1 [Pa] of log σ_B^f (E_B, λ fixed)
+        return jnp.exp(xs[0]) * model.response(eb, lm)["strength_ratio"]
+
+    sv = jax.jit(surrogate).lower(x0[:1], *fixed).compile()
+    sj = jax.jit(jax.jacfwd(lambda xs, eb, lm: jnp.log(surrogate(xs, eb, lm))[None])).lower(x0[:1], *fixed).compile()
+    sur_val = lambda xs: sv(xs, *fixed)  # noqa: E731
+    sur_jac = lambda xs: sj(xs, *fixed)  # noqa: E731
 
     def forward2(xs):
         s_b = float(np.exp(xs[0]))
