@@ -1,19 +1,25 @@
 """Time per Verlet step and ns per bond-step of the engine's chunk runner.
 
-    python bench/step.py                      # 162×162 lattice (26 244 DE, 78 k bonds)
-    python bench/step.py --sample dense       # the study-size random packing (≈ 25 k DE)
-    python bench/step.py --sample FILE.h5 --steps 400 --repeat 5
+    python bench/step.py                          # 162×162 lattice (26 244 DE, 78 k bonds)
+    python bench/step.py --size 2k 26k 100k --batch 1 8 --breaking on off
+    python bench/step.py --sample dense           # the study-size random packing (≈ 25 k DE)
+    python bench/step.py --sample FILE.h5 --steps 100 --repeat 10
+    XLA_FLAGS=--xla_cpu_enable_concurrency_optimized_scheduler=false python bench/step.py
 
-Variants: float64 / float32 (displacement form), reduction by `segment_sum` (scatter) or
-by the padded per-particle table (gather), breaking on / off. Each variant is compiled
-once, warmed up, then timed over `--repeat` chunks of `--steps` steps; the best chunk is
-reported, with cpu_util = CPU time / wall time (XLA on CPU often uses one core).
+Variants: size (triangular lattices of ≈ 2 k, 26 k, 100 k DE, or a sample), float64 /
+float32 (displacement form), reduction by `segment_sum` (scatter) or by the padded
+per-particle table (gather), breaking on / off, and a batch of B identical members under
+`jax.vmap` of `integrate._chunk` (B = 1: the plain jitted chunk). Each variant is
+compiled once, warmed up, then timed over `--repeat` chunks of `--steps` steps; the best
+wall time and the best CPU time are reported (cpu_util = CPU/wall of the best chunk: XLA
+on CPU splits large loops over the cores, scatters run on one). The machine is shared:
+take the best of several runs, and read cpu ns (CPU time per bond-step) as the cost
+that other jobs inflate least. Batched figures are per member (ns per bond-step per sample).
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import itertools
 import os
 import sys
@@ -28,61 +34,103 @@ from jaxdem.sample import dense, triangular_lattice
 from jaxdem.state import BeamParams, Params, make_geometry, rest_state
 from jaxdem.units import Units
 
+SIZES = {"2k": 46, "26k": 162, "100k": 316}  # lattice side n (n² DE, ≈ 3n² bonds)
+
 
 def load(kind: str):
+    if kind in SIZES:
+        return triangular_lattice(SIZES[kind], SIZES[kind])
     if kind == "lattice":
         return triangular_lattice(162, 162)
     if kind == "dense":
         return dense(1e-6, 3.3e-9, seed=0)
+    if kind in ("embedded-dense", "embedded-porous"):
+        from jaxdem.defaults import sample_path
+        return io.read_sample(sample_path(kind.split("-")[1]))
     return io.read_sample(kind)
 
 
-def time_variant(sample, precision, reduction, breaking, steps, repeat):
+def prepare(sample, precision, reduction, breaking, steps, unroll=1):
     units = Units.for_sample(sample.mean_radius, sample.de_density)
     cfg = integrate.Config(units=units, stride=steps, records=1, breaking=breaking,
-                           reduction=reduction, precision=precision, energies=False)
+                           reduction=reduction, precision=precision, energies=False,
+                           unroll=unroll)
     geo = make_geometry(sample, units, cfg.dtype)
     beam = BeamParams()
     dt, _ = stability.time_step(sample, beam.young, beam.radius_ratio, sample.de_density)
     params = integrate.as_params(Params(beam=beam, de_density=sample.de_density, dt=dt,
                                         v_max=1e5 * sample.extent()[0], ramp_time=0.0))
     st = integrate.initial_state(rest_state(geo, cfg.dtype), geo, params, cfg)
-    n0 = jnp.asarray(geo.n_bonds, cfg.dtype)
-    exe, compile_s = integrate.compiled_chunk(st, geo, params, n0, cfg)
-    st, h = exe(st, geo, params, n0)  # warm-up
-    jax.block_until_ready(h)
-    best, cpu_best = float("inf"), 0.0
+    return cfg, geo, params, st, jnp.asarray(geo.n_bonds, cfg.dtype)
+
+
+def _time(run, args, repeat):
+    out = run(*args)  # warm-up
+    jax.block_until_ready(out)
+    best, cpu_best = float("inf"), float("inf")
+    state = out[0]
     for _ in range(repeat):
         w0, c0 = time.perf_counter(), time.process_time()
-        st, h = exe(st, geo, params, n0)
-        jax.block_until_ready(h)
+        out = run(state, *args[1:])
+        jax.block_until_ready(out)
         w, c = time.perf_counter() - w0, time.process_time() - c0
-        if w < best:
-            best, cpu_best = w, c
-    assert bool(integrate._finite(st)), "benchmark run went non-finite"
-    return dict(us_step=1e6 * best / steps, ns_bond_step=1e9 * best / (steps * sample.n_bonds),
-                cpu_util=cpu_best / best, compile_s=compile_s)
+        state = out[0]
+        best, cpu_best = min(best, w), min(cpu_best, c)
+    assert bool(integrate._finite(state)), "benchmark run went non-finite"
+    return best, cpu_best
+
+
+def time_variant(sample, precision, reduction, breaking, steps, repeat, batch=1, unroll=1):
+    cfg, geo, params, st, n0 = prepare(sample, precision, reduction, breaking, steps, unroll)
+    t0 = time.perf_counter()
+    if batch == 1:
+        exe = integrate.run_chunk.lower(st, geo, params, n0, cfg=cfg).compile()
+        args = (st, geo, params, n0)
+    else:  # B members, same geometry, own state and parameters (E_B varies by 1e-3)
+        stb = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), st)
+        pb = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (batch,)), params)
+        pb = Params(beam=BeamParams(young=pb.beam.young * (1 + 1e-3 * jnp.arange(batch)),
+                                    poisson=pb.beam.poisson, radius_ratio=pb.beam.radius_ratio,
+                                    strength=pb.beam.strength),
+                    de_density=pb.de_density, dt=pb.dt, v_max=pb.v_max, ramp_time=pb.ramp_time)
+        fn = jax.vmap(lambda s, p: integrate._chunk(s, geo, p, n0, cfg))
+        exe = jax.jit(fn, donate_argnums=(0,)).lower(stb, pb).compile()
+        args = (stb, pb)
+    compile_s = time.perf_counter() - t0
+    wall, cpu = _time(exe, args, repeat)
+    per = steps * sample.n_bonds * batch
+    return dict(us_step=1e6 * wall / steps, ns_bond_step=1e9 * wall / per,
+                cpu_ns=1e9 * cpu / per, cpu_util=cpu / wall, compile_s=compile_s)
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--sample", default="lattice", help="lattice | dense | FILE.h5")
-    p.add_argument("--steps", type=int, default=200, help="steps per timed chunk")
-    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--sample", nargs="+", default=None,
+                   help="lattice | dense | embedded-dense | embedded-porous | FILE.h5")
+    p.add_argument("--size", nargs="+", default=None, choices=list(SIZES),
+                   help="lattice sizes (default: 26k when no --sample)")
+    p.add_argument("--steps", type=int, default=100, help="steps per timed chunk")
+    p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--precision", nargs="+", default=["float64", "float32"])
     p.add_argument("--reduction", nargs="+", default=["segment_sum", "table"])
     p.add_argument("--breaking", nargs="+", default=["on"], choices=["on", "off"])
+    p.add_argument("--batch", nargs="+", type=int, default=[1])
+    p.add_argument("--unroll", nargs="+", type=int, default=[1])
     a = p.parse_args(argv)
-    sample = load(a.sample)
-    print(f"sample {a.sample}: {sample.n_particles} DE, {sample.n_bonds} bonds; "
-          f"jax {jax.__version__} on {jax.devices()[0].device_kind} "
-          f"({os.cpu_count()} cores); XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
-    print(f"{'precision':9} {'reduction':12} {'breaking':8} {'µs/step':>9} {'ns/bond-step':>13} "
-          f"{'cpu_util':>8} {'compile s':>9}")
-    for prec, red, brk in itertools.product(a.precision, a.reduction, a.breaking):
-        r = time_variant(sample, prec, red, brk == "on", a.steps, a.repeat)
-        print(f"{prec:9} {red:12} {brk:8} {r['us_step']:9.1f} {r['ns_bond_step']:13.2f} "
-              f"{r['cpu_util']:8.2f} {r['compile_s']:9.2f}", flush=True)
+    kinds = (a.sample or []) + (a.size or ([] if a.sample else ["26k"]))
+    print(f"jax {jax.__version__} on {jax.devices()[0].device_kind} ({os.cpu_count()} cores, "
+          f"{jax.device_count()} devices); XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+    print(f"{'sample':>10} {'DE':>7} {'bonds':>7} {'precision':9} {'reduction':12} {'brk':3} "
+          f"{'batch':>5} {'unroll':>6} {'µs/step':>9} {'ns/bond-step':>12} {'cpu ns':>7} "
+          f"{'cpu_util':>8} {'compile s':>9}", flush=True)
+    for kind in kinds:
+        sample = load(kind)
+        for prec, red, brk, batch, unroll in itertools.product(
+                a.precision, a.reduction, a.breaking, a.batch, a.unroll):
+            r = time_variant(sample, prec, red, brk == "on", a.steps, a.repeat, batch, unroll)
+            print(f"{kind:>10} {sample.n_particles:7d} {sample.n_bonds:7d} {prec:9} {red:12} "
+                  f"{brk:3} {batch:5d} {unroll:6d} {r['us_step']:9.1f} {r['ns_bond_step']:12.2f} "
+                  f"{r['cpu_ns']:7.2f} {r['cpu_util']:8.2f} {r['compile_s']:9.2f}", flush=True)
     print("reproduce: python bench/step.py " + " ".join(sys.argv[1:] if argv is None else argv))
 
 

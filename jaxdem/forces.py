@@ -29,14 +29,22 @@ def _stiffness(geo: Geometry, coef):
     return ka, kb
 
 
+def _chord_change(u, geo: Geometry):
+    """du = u_j − u_i as two (M,) columns. u is gathered as one complex number per DE
+    (u_x + i u_y): XLA's CPU gather costs per gathered element, so this halves it
+    (measured ≈ 2× faster than two real gathers); the subtraction is the same."""
+    c = jax.lax.complex(u[:, 0], u[:, 1])
+    du = c[geo.j] - c[geo.i]
+    return jnp.real(du), jnp.imag(du)
+
+
 def bond_columns(u, theta, intact, geo: Geometry, coef, breaking: bool):
     """Masked per-bond loads as columns (F_jx, F_jy, M_i, M_j) (M,), the new intact mask
     and N (unmasked). F_i = −F_j; moments on the DEs are −M_i, −M_j."""
-    ux, uy = u[:, 0], u[:, 1]
-    i, j = geo.i, geo.j
+    dux, duy = _chord_change(u, geo)
     ka, kb = _stiffness(geo, coef)
-    fx, fy, Mi, Mj, N = beam.bond_law(geo.d0[:, 0], geo.d0[:, 1], geo.L0,
-                                      ux[j] - ux[i], uy[j] - uy[i], theta[i], theta[j], ka, kb)
+    fx, fy, Mi, Mj, N = beam.bond_law(geo.d0[:, 0], geo.d0[:, 1], geo.L0, dux, duy,
+                                      theta[geo.i], theta[geo.j], ka, kb)
     if breaking:  # σ_eq of equivalent_stress_2d, with reciprocals instead of divisions
         sigma = N * (1.0 / coef.A) + jnp.maximum(jnp.abs(Mi), jnp.abs(Mj)) * (coef.rb / coef.I)
         intact = intact & (jnp.maximum(sigma, 0.0) <= coef.strength)
@@ -68,7 +76,10 @@ def reduce_columns(columns, geo: Geometry, reduction: str):
         sx, sy, sm = (jax.ops.segment_sum(_ends(a, b, False), ids, num_segments=geo.n_particles)
                       for a, b in ends)
     elif reduction == "table":  # geo.table indexes the concatenated ends, padded with 2M
-        sx, sy, sm = (_ends(a, b, True)[geo.table].sum(axis=1) for a, b in ends)
+        # (f_x, f_y) gathered as one complex number per end: half the gathered elements
+        fxy = jax.lax.complex(_ends(-fx, fx, True), _ends(-fy, fy, True))[geo.table].sum(axis=1)
+        sx, sy = jnp.real(fxy), jnp.imag(fxy)
+        sm = _ends(-Mi, -Mj, True)[geo.table].sum(axis=1)
     else:
         raise ValueError(f"unknown reduction {reduction!r}; choose one of {REDUCTIONS}")
     return jnp.stack([sx, sy], axis=1), sm
@@ -96,9 +107,8 @@ def particle_forces(u, theta, intact, geo: Geometry, coef, breaking: bool,
 
 def strain_energy(u, theta, intact, geo: Geometry, coef):
     """Σ U over intact bonds (internal units)."""
-    ux, uy = u[:, 0], u[:, 1]
-    i, j = geo.i, geo.j
+    dux, duy = _chord_change(u, geo)
     ka, kb = _stiffness(geo, coef)
-    U = beam.bond_energy_law(geo.d0[:, 0], geo.d0[:, 1], geo.L0, ux[j] - ux[i], uy[j] - uy[i],
-                             theta[i], theta[j], ka, kb)
+    U = beam.bond_energy_law(geo.d0[:, 0], geo.d0[:, 1], geo.L0, dux, duy,
+                             theta[geo.i], theta[geo.j], ka, kb)
     return jnp.sum(jnp.where(intact, U, 0.0))
