@@ -13,4 +13,7 @@ from jaxdem.sample import Sample, SampleError, triangular_lattice  # noqa: E402
 
 __version__ = "0.1.0"
 
-__all__ = ["Sample", "SampleError", "triangular_lattice", "__version__"]
+from jaxdem.kimberley import fit_kimberley  # noqa: E402
+from jaxdem.sweep import sweep  # noqa: E402
+
+__all__ = ["Sample", "SampleError", "fit_kimberley", "sweep", "triangular_lattice", "__version__"]

@@ -45,13 +45,14 @@ def breakage(history: dict, null: float = NULL_STRESS) -> dict:
     return out
 
 
-def vanished_stop(history: dict, margin: float = 1.0, null: float = NULL_STRESS) -> str | None:
+def vanished_stop(history: dict, margin: float = 1.0, null: float = NULL_STRESS,
+                  settle: int = 10) -> str | None:
     """'vanished' once the time is (1 + margin) × the time at which σ̄ first fell to
     `null`·UTS after the peak (bonds broken): the sweeps' stop rule. The engine's
     `measure.broken_stop` (stress below 1 % *at the last record* and no bond broken for a
     while) also stops it; after fracture σ̄ rings about zero, so that alone can take long."""
     from jaxdem.measure import broken_stop
-    if broken_stop(history):
+    if broken_stop(history, settle=settle):
         return "broken"
     b = breakage(history, null)
     if not b["broken_final"] > 0 or not math.isfinite(b["time_at_null"]):

@@ -204,7 +204,10 @@ def batch_config(members: list[Member], *, record_every: int | None = None,
     largest step limit."""
     n = max(m.n_limit for m in members)
     stride = int(record_every) if record_every else tensile._stride(n)
-    return stride, int(records) if records else max(1, min(100, math.ceil(n / stride)))
+    if records:
+        return stride, int(records)
+    fixed = getattr(tensile, "RECORDS_PER_CHUNK", None)  # tensile_test's chunk length
+    return stride, int(fixed) if fixed else max(1, min(100, math.ceil(n / stride)))
 
 
 def run(members: list[Member], *, breaking: bool = True, precision: str = "float64",
@@ -223,8 +226,7 @@ def run(members: list[Member], *, breaking: bool = True, precision: str = "float
     if not members:
         return [], BatchStats()
     from jaxdem import analysis
-    rule = {"broken": measure.broken_stop, "vanished": analysis.vanished_stop}.get(stop, stop)
-    if not callable(rule):
+    if not (stop in ("broken", "vanished") or callable(stop)):
         raise ValueError(f"unknown stop rule {stop!r}; choose broken, vanished or a callable")
     wall0 = time.perf_counter()
     stride, recs = batch_config(members, record_every=record_every, records=records)
@@ -266,6 +268,16 @@ def run(members: list[Member], *, breaking: bool = True, precision: str = "float
     stats = BatchStats(devices=ndev)
     per_chunk = stride * recs
     max_chunks = [max(1, math.ceil(m.n_limit / per_chunk)) for m in members]
+
+    def rule_for(m):  # tensile_test's rule: broken_stop with a window of one t_eq
+        settle = max(10, math.ceil(m.t_eq / (stride * m.dt)))
+        if stop == "broken":
+            return lambda h: measure.broken_stop(h, settle=settle)
+        if stop == "vanished":
+            return lambda h: analysis.vanished_stop(h, settle=settle)
+        return stop
+
+    rules = [rule_for(m) for m in members]
     hist = [[] for _ in members]
     reason = ["max_steps"] * len(members)
     final = [None] * len(members)
@@ -311,7 +323,7 @@ def run(members: list[Member], *, breaking: bool = True, precision: str = "float
                 r = None
                 if stop_when_broken and breaking:
                     so_far = {key: np.concatenate([c[key] for c in hist[i]]) for key in hi}
-                    r = rule(so_far)
+                    r = rules[i](so_far)
                 if r or chunk >= max_chunks[i]:
                     reason[i] = r or "max_steps"
                     final[i] = jax.tree_util.tree_map(lambda x: np.asarray(x[lane]), new_state)

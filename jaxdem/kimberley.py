@@ -93,7 +93,10 @@ def fit_kimberley(rates, uts, density=None, young=None, ref_density=None,
     sig0 = float(s[i0])
     excess = max(s[i1] / sig0 - 1.0, 1e-3)
     p0 = (sig0, np.log(x[i1] / excess ** (1.0 / EXPONENT)))
-    popt, pcov = curve_fit(model, x, s, p0=p0, sigma=s, maxfev=20000)
+    import warnings
+    with warnings.catch_warnings():  # 2 points: no covariance, reported as NaN below
+        warnings.simplefilter("ignore")
+        popt, pcov = curve_fit(model, x, s, p0=p0, sigma=s, maxfev=20000)
     res = (model(x, *popt) - s) / s
     sigma0, lr0 = popt
     rate0 = float(np.exp(lr0))

@@ -97,6 +97,7 @@ def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
           group_ratio: float = 3.0, max_batch: int = 16, shard: bool = True,
           early_exit: bool = True, snapshots: int = 0, fragment_min: int = analysis.FRAGMENT_MIN_DE,
           breaking: bool = True, precision: str = "float64", record_every: int | None = None,
+          records: int | None = None,
           stop_when_broken: bool = True, stop="vanished", progress: bool = False,
           **options) -> SweepResult:
     """Run the tensile test for every sample × beam × density × rate.
@@ -107,7 +108,9 @@ def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
     out / csv_path: HDF5 sweep file and CSV to write (csv_path defaults to out with .csv);
     snapshots: per-run snapshots kept (with virial σ_xx); stop: "vanished" (default: run on
     until twice the time at which σ̄ first vanished), "broken" (tensile_test's rule); options: max_strain, max_steps,
-    max_time, dt_fraction, ramp_time (as for tensile_test).
+    max_time, dt_fraction, ramp_time (as for tensile_test); record_every / records: steps
+    per history record and records per chunk (a chunk is where stops are checked and
+    snapshots taken; default tensile_test's ≈ 2000 records, 100 per chunk).
     """
     wall0 = time.perf_counter()
     rates = [float(r) for r in np.atleast_1d(rates)]
@@ -129,7 +132,8 @@ def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
     runs, stats = [None] * len(members), []
     for g, idx in enumerate(group(members, group_ratio, max_batch)):
         res, st = batch.run([members[i] for i in idx], breaking=breaking, precision=precision,
-                            record_every=record_every, shard=shard, early_exit=early_exit,
+                            record_every=record_every, records=records, shard=shard,
+                            early_exit=early_exit,
                             stop_when_broken=stop_when_broken, stop=stop, snapshots=snapshots,
                             progress=progress)
         stats.append(st)
@@ -141,6 +145,7 @@ def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
         fr = analysis.fragment_stats(m.sample.n_particles, m.sample.pairs,
                                      np.asarray(r.state.intact), fragment_min)
         r.fragments = fr
+        r.sample = m.sample
         row = dict(run=k, label=mt["label"], batch=r.batch, void_fraction=m.sample.void_fraction(),
                    density=m.rho, sample_file=mt["sample_file"], sample_sha256=mt["sample_sha256"])
         row.update({key: v for key, v in r.config.items() if key in TABLE_KEYS and key not in row})
@@ -234,11 +239,12 @@ def write_sweep(result: SweepResult, path) -> Path:
                 g.create_dataset(f"history/{key}", data=np.asarray(v))
             g.create_dataset("fragments/sizes", data=np.asarray(r.fragments["sizes"], np.int64))
             snaps = list(getattr(r, "snapshots", []) or [])
-            if not snaps:  # the final state, as write_run_file stores it
+            if not snaps:  # the final state, as write_run_file stores it, with its virial
                 snaps = [dict(time=float(r.history["time"][-1]),
                               displacement=np.asarray(r.state.u) * r.units.length,
                               rotation=np.asarray(r.state.theta),
-                              bond_alive=np.asarray(r.state.intact))]
+                              bond_alive=np.asarray(r.state.intact),
+                              virial_xx=analysis.virial_of_result(r, r.sample)[:, 0, 0])]
             for n, snap in enumerate(snaps):
                 sg = g.create_group(f"snapshots/{n:04d}")
                 for key, v in snap.items():

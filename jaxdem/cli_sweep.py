@@ -1,0 +1,210 @@
+"""`jaxdem sweep` and `jaxdem plot run|sweep` (registered through jaxdem.cli.REGISTER).
+
+`jaxdem sweep` with no arguments is the main job: the embedded porous sample, rates
+1e5–1e8 1/s, the heterogeneous protocol; it writes sweep.h5, sweep.csv and the UTS–rate
+figure with its Kimberley fit (sweep_uts.png), and prints one line per run.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _floats(text: str, what: str) -> list[float]:
+    try:
+        out = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"--{what} expects comma-separated numbers, got {text!r}") from None
+    if not out:
+        raise ValueError(f"--{what} is empty")
+    return out
+
+
+def _sweep(args) -> int:
+    from jaxdem import plot_run
+    from jaxdem.cli import beam_from_args, emit_json
+    from jaxdem.state import BeamParams
+    from jaxdem.sweep import sweep
+    if Path(args.out).is_dir():
+        raise ValueError(f"--out {args.out} is a directory")
+    rates = _floats(args.rates, "rates")
+    base = beam_from_args(args)
+    beams = [base]
+    if args.beam_youngs:
+        beams = [BeamParams(young=y, poisson=base.poisson, radius_ratio=base.radius_ratio,
+                            strength=base.strength) for y in _floats(args.beam_youngs, "beam-youngs")]
+    densities = _floats(args.densities, "densities") if args.densities else None
+    samples = args.samples or None
+    r = sweep(samples, rates, args.protocol, beams=beams, densities=densities, out=args.out,
+              csv_path=args.csv, shard=not args.no_shard, early_exit=not args.no_early_exit,
+              snapshots=args.snapshots, max_strain=args.max_strain, max_steps=args.max_steps,
+              dt_fraction=args.dt_fraction, precision=args.precision, max_batch=args.max_batch,
+              stop=args.stop, progress=not args.quiet)
+    for row in r.table:
+        print(f"{row['label']} {row['protocol']} {row['strain_rate']:.3g} 1/s: UTS "
+              f"{row['uts'] / 1e6:.4g} MPa, modulus {row['apparent_modulus'] / 1e9:.4g} GPa, "
+              f"broken {100 * row['broken_at_uts']:.3g} % at UTS / {100 * row['broken_final']:.3g} % "
+              f"final, {row['fragments']} fragments, {row['n_steps']} steps ({row['stop_reason']})")
+    plot = args.plot or str(Path(args.out).with_name(Path(args.out).stem + "_uts.png"))
+    ax = plot_run.uts_rate(r.table, r.fits)
+    plot_run.save(ax, plot)
+    for k, f in r.fits.items():
+        print(f"Kimberley fit [{k}]: σ0 = {f.sigma0 / 1e6:.4g} ± {f.sigma0_err / 1e6:.2g} MPa, "
+              f"ε̇0 = {f.rate0:.3g} ± {f.rate0_err:.2g} 1/s (rms {100 * f.rms_rel:.2g} %)")
+    print(f"{len(r.table)} runs in {r.wall_time_s:.3g} s -> {r.h5_path}, {r.csv_path}, {plot}")
+    if args.json:
+        first = next(iter(r.fits.values()), None)
+        emit_json(dict(n_runs=len(r.table), out=str(r.h5_path), csv=str(r.csv_path), plot=plot,
+                       wall_time_s=r.wall_time_s,
+                       sigma0=first.sigma0 if first else None, rate0=first.rate0 if first else None,
+                       uts=[row["uts"] for row in r.table]))
+    return 0
+
+
+def _records(path, run_index=None):
+    """Run records from a run file or a sweep file (all runs, or one)."""
+    import h5py
+    from jaxdem import io
+    from jaxdem.sweep import SWEEP_FORMAT, read_sweep
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: no such file")
+    try:
+        with h5py.File(path, "r") as f:
+            fmt = f.attrs.get("format", b"")
+    except OSError as e:
+        raise ValueError(f"{path}: not a readable HDF5 file ({e})") from None
+    fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
+    if fmt == SWEEP_FORMAT:
+        data = read_sweep(path)
+        runs = data["runs"]
+    else:
+        attrs, hist = io.read_run(path)
+        runs, data = [dict(attrs=attrs, history=hist, snapshots=_run_snapshots(path))], dict(fits={})
+    if run_index is not None:
+        if not 0 <= run_index < len(runs):
+            raise ValueError(f"--run {run_index} out of range (0..{len(runs) - 1})")
+        runs = [runs[run_index]]
+    return runs, data
+
+
+def _run_snapshots(path):
+    import h5py
+    with h5py.File(path, "r") as f:
+        return [{k: g[k][...] for k in g} for _, g in sorted(f.get("snapshots", {}).items())]
+
+
+def _rows(runs):
+    keys = ("strain_rate", "uts", "broken_at_uts", "broken_at_null", "protocol", "label",
+            "static_young")
+    rows = []
+    for r in runs:
+        a = r["attrs"]
+        row = {k: (a[k].decode() if isinstance(a.get(k), bytes) else a.get(k, np.nan)) for k in keys}
+        row["density"] = a.get("density_material", np.nan)
+        rows.append(row)
+    return rows
+
+
+def _plot_run(args) -> int:
+    from jaxdem import plot_run
+    runs, _ = _records(args.file, args.run)
+    plt = plot_run._plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
+    plot_run.stress_strain(runs, a)
+    plot_run.broken_strain(runs, b)
+    plot_run.save(fig, args.output)
+    print(f"{len(runs)} run(s) -> {args.output}")
+    return 0
+
+
+def _plot_sweep(args) -> int:
+    from jaxdem import io, plot_run
+    runs, data = _records(args.file, None if args.kind in ("uts", "broken-rate", "collapse") else args.run)
+    rows = _rows(runs)
+    if args.kind == "uts":
+        ax = plot_run.uts_rate(rows, data.get("fits"), by=args.by)
+    elif args.kind == "stress":
+        ax = plot_run.stress_strain(runs)
+    elif args.kind == "broken":
+        ax = plot_run.broken_strain(runs)
+    elif args.kind == "broken-rate":
+        ax = plot_run.broken_rate(rows)
+    elif args.kind == "collapse":
+        ax = plot_run.collapse(rows, data.get("fits", {}).get("collapsed"))
+    else:  # field
+        if len(runs) != 1:
+            raise ValueError("--kind field draws one run: give --run K")
+        run = runs[0]
+        src = run["attrs"].get("sample_file", "")
+        src = src.decode() if isinstance(src, bytes) else str(src)
+        if not src or not Path(src).exists():
+            raise ValueError(f"the run's sample file {src!r} is not available")
+        sample = io.read_sample(src)
+        snaps = [s for s in run["snapshots"] if "virial_xx" in s]
+        if not snaps:
+            raise ValueError("the run has no snapshot with a virial field")
+        n = len(snaps) if args.snapshot is None else 1
+        picks = snaps if args.snapshot is None else [snaps[args.snapshot]]
+        plt = plot_run._plt()
+        fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.2), squeeze=False)
+        vmax = max(float(np.nanpercentile(np.abs(s["virial_xx"]), 98)) for s in picks)
+        for s, ax in zip(picks, axes[0]):
+            plot_run.field(sample, s, ax, vmax=vmax)
+        plot_run.save(fig, args.output)
+        print(f"{len(picks)} snapshot(s) -> {args.output}")
+        return 0
+    plot_run.save(ax, args.output)
+    print(f"{len(runs)} run(s), {args.kind} -> {args.output}")
+    return 0
+
+
+def register(sub, plot_sub) -> dict:
+    from jaxdem.cli import add_beam_args
+    p = sub.add_parser("sweep", help="strain-rate sweep (vmapped, sharded), Kimberley fit, UTS plot")
+    p.add_argument("samples", nargs="*", help="sample files (default: the embedded porous sample)")
+    p.add_argument("--rates", default="1e5,1e6,1e7,1e8", metavar="R,R,...",
+                   help="strain rates [1/s] (default 1e5,1e6,1e7,1e8)")
+    p.add_argument("--protocol", default="heterogeneous",
+                   help="static, linear, quasistatic or heterogeneous (default)")
+    add_beam_args(p)
+    p.add_argument("--beam-youngs", default=None, metavar="PA,PA",
+                   help="sweep the beam modulus too (overrides --beam-young)")
+    p.add_argument("--densities", default=None, metavar="KG_M3,...",
+                   help="dense-material densities to sweep (default: the sample's)")
+    p.add_argument("--out", default="sweep.h5", metavar="SWEEP.h5", help="sweep file (default sweep.h5)")
+    p.add_argument("--csv", default=None, metavar="FILE.csv", help="per-run table (default beside --out)")
+    p.add_argument("--plot", default=None, metavar="FILE.png", help="UTS–rate figure (default OUT_uts.png)")
+    p.add_argument("--snapshots", type=int, default=0, metavar="N",
+                   help="snapshots per run with the virial field (default: the final state only)")
+    p.add_argument("--max-strain", type=float, default=None, metavar="E", help="strain limit (default 5e-3)")
+    p.add_argument("--max-steps", type=int, default=None, metavar="N")
+    p.add_argument("--dt-fraction", type=float, default=0.15, metavar="C")
+    p.add_argument("--precision", choices=("float64", "float32"), default="float64")
+    p.add_argument("--max-batch", type=int, default=16, metavar="B", help="members per vmapped batch")
+    p.add_argument("--stop", choices=("vanished", "broken"), default="vanished",
+                   help="after the peak: run to twice the time σ̄ vanished (default) or tensile's rule")
+    p.add_argument("--no-shard", action="store_true", help="do not shard batches over the devices")
+    p.add_argument("--no-early-exit", action="store_true", help="keep finished members in their batch")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print a JSON object on the last line")
+    p.set_defaults(func=_sweep)
+
+    pr = plot_sub.add_parser("run", help="stress–strain (σ_Xmin, σ_Xmax, σ̄) and broken beams of a run")
+    pr.add_argument("file", help="run file (jaxdem tensile --out) or sweep file")
+    pr.add_argument("-o", "--output", default="run.png")
+    pr.add_argument("--run", type=int, default=None, metavar="K", help="one run of a sweep file")
+    pr.set_defaults(func=_plot_run)
+
+    ps = plot_sub.add_parser("sweep", help="figures of a sweep file (Figs. 7–10, 13, 15)")
+    ps.add_argument("file", help="sweep file")
+    ps.add_argument("-o", "--output", default="sweep.png")
+    ps.add_argument("--kind", choices=("uts", "stress", "broken", "broken-rate", "collapse", "field"),
+                    default="uts")
+    ps.add_argument("--by", default="protocol", help="group UTS markers by this column (uts)")
+    ps.add_argument("--run", type=int, default=None, metavar="K", help="one run (stress, broken, field)")
+    ps.add_argument("--snapshot", type=int, default=None, metavar="S", help="one snapshot (field)")
+    ps.set_defaults(func=_plot_sweep)
+    return {"sweep": p}

@@ -1,0 +1,185 @@
+"""Figures of runs and sweeps, after the study's Figs. 7–10, 12, 13 and 15 (matplotlib).
+
+Inputs are plain records, as `jaxdem.sweep.read_sweep` returns them (`{"attrs",
+"history", "snapshots", "fragments"}`) or `jaxdem.io.read_run` gives them, and the sweep's
+tidy table rows — so the figures redraw from files without rerunning anything.
+
+- `stress_strain`: σ_Xmin dotted, σ_Xmax dashed, σ̄ solid, one colour per rate (Fig. 7).
+- `uts_rate`: UTS against rate (log), the Kimberley fit, the mean per rate as a red cross
+  when several samples share a rate (Figs. 8, 13, 14).
+- `broken_strain` / `broken_rate`: broken-beam ratio against strain (Figs. 9a, 12b) and
+  at the UTS / at vanishing stress against rate (Fig. 9b).
+- `collapse`: UTS against ε̇ √(ρ/ρ*) √(E/E*) with the collapsed fit (Fig. 15).
+- `field`: DEs coloured by virial σ_xx, intact beams in black, broken ones absent (Fig. 10).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MPA = 1e6
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _ax(ax, size=(6, 4.5)):
+    if ax is None:
+        _, ax = _plt().subplots(figsize=size)
+    return ax
+
+
+def _colors(n):
+    plt = _plt()
+    return plt.cm.viridis(np.linspace(0.0, 0.9, max(n, 1)))
+
+
+def _attr(run, key, default=None):
+    v = run["attrs"].get(key, default)
+    return v.decode() if isinstance(v, bytes) else v
+
+
+def stress_strain(runs: list[dict], ax=None, sides: bool = True, label_key="strain_rate"):
+    """σ against ε for each run (Fig. 7)."""
+    ax = _ax(ax)
+    for run, c in zip(runs, _colors(len(runs))):
+        h = run["history"]
+        eps = h["strain"] * 1e3
+        lab = _attr(run, label_key)
+        lab = f"{float(lab):.0e} 1/s" if label_key == "strain_rate" else str(lab)
+        ax.plot(eps, h["stress"] / MPA, color=c, lw=1.4, label=lab)
+        if sides:
+            ax.plot(eps, h["stress_xmin"] / MPA, color=c, lw=0.8, ls=":")
+            ax.plot(eps, h["stress_xmax"] / MPA, color=c, lw=0.8, ls="--")
+    ax.axhline(0, color="0.7", lw=0.5)
+    ax.set_xlabel("strain ε [10⁻³]")
+    ax.set_ylabel("stress [MPa]  (σ̄ solid, σ_Xmin dotted, σ_Xmax dashed)")
+    ax.legend(fontsize=8)
+    return ax
+
+
+def uts_rate(rows: list[dict], fits: dict | None = None, ax=None, by: str = "protocol"):
+    """UTS against strain rate, one marker set per `by` value, Kimberley fits (Figs. 8, 13)."""
+    from jaxdem.kimberley import kimberley
+    ax = _ax(ax)
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault(r[by], []).append(r)
+    for (name, rs), c in zip(groups.items(), _colors(len(groups))):
+        rate = np.array([r["strain_rate"] for r in rs])
+        uts = np.array([r["uts"] for r in rs]) / MPA
+        ax.plot(rate, uts, "o", color=c, ms=5, alpha=0.8, label=str(name))
+        ur = np.unique(rate)
+        if len(rate) > len(ur):  # several samples per rate: mean as a red cross
+            ax.plot(ur, [uts[rate == x].mean() for x in ur], "x", color="red", ms=10, mew=2)
+    for key, f in (fits or {}).items():
+        if key == "collapsed":
+            continue
+        s0, r0 = (f["sigma0"], f["rate0"]) if isinstance(f, dict) else (f.sigma0, f.rate0)
+        lo = min(r["strain_rate"] for r in rows) / 3
+        hi = max(r["strain_rate"] for r in rows) * 3
+        x = np.logspace(np.log10(lo), np.log10(hi), 100)
+        ax.plot(x, kimberley(x, s0, r0) / MPA, "-", color="0.3", lw=1,
+                label=f"Kimberley σ0 = {s0 / MPA:.3g} MPa, ε̇0 = {r0:.2g} 1/s")
+    ax.set_xscale("log")
+    ax.set_xlabel("strain rate ε̇ [1/s]")
+    ax.set_ylabel("UTS [MPa]")
+    ax.legend(fontsize=7)
+    return ax
+
+
+def broken_strain(runs: list[dict], ax=None):
+    """Broken-beam ratio against strain (Fig. 9a)."""
+    ax = _ax(ax)
+    for run, c in zip(runs, _colors(len(runs))):
+        h = run["history"]
+        ax.plot(h["strain"] * 1e3, 100 * h["broken_ratio"], color=c,
+                label=f"{float(_attr(run, 'strain_rate')):.0e} 1/s")
+    ax.set_xlabel("strain ε [10⁻³]")
+    ax.set_ylabel("broken beams [%]")
+    ax.legend(fontsize=8)
+    return ax
+
+
+def broken_rate(rows: list[dict], ax=None):
+    """Broken-beam ratio at the UTS and when the stress vanished, against rate (Fig. 9b)."""
+    ax = _ax(ax)
+    rate = np.array([r["strain_rate"] for r in rows])
+    for key, mk, lab in (("broken_at_uts", "o", "at max stress"), ("broken_at_null", "s", "at null stress")):
+        ax.plot(rate, 100 * np.array([r[key] for r in rows], float), mk, label=lab)
+    ax.set_xscale("log")
+    ax.set_xlabel("strain rate ε̇ [1/s]")
+    ax.set_ylabel("broken beams [%]")
+    ax.legend(fontsize=8)
+    return ax
+
+
+def collapse(rows: list[dict], fit=None, ax=None):
+    """UTS against the normalised rate ε̇ √(ρ/ρ*) √(E/E*) (Fig. 15)."""
+    from jaxdem.kimberley import kimberley, normalised_rate
+    ax = _ax(ax)
+    rho = np.array([r["density"] for r in rows], float)
+    E = np.array([r["static_young"] for r in rows], float)
+    ref_rho = fit["ref_density"] if isinstance(fit, dict) else (fit.ref_density if fit else rho[0])
+    ref_E = fit["ref_young"] if isinstance(fit, dict) else (fit.ref_young if fit else E[0])
+    x = normalised_rate(np.array([r["strain_rate"] for r in rows]), rho, E, ref_rho, ref_E)
+    keys = [f"ρ = {a:.0f}, E = {b / 1e9:.0f} GPa" for a, b in zip(rho, E)]
+    for k, c in zip(dict.fromkeys(keys), _colors(len(set(keys)))):
+        sel = np.array([kk == k for kk in keys])
+        ax.plot(x[sel], np.array([r["uts"] for r in rows])[sel] / MPA, "o", color=c, label=k)
+    if fit:
+        s0, r0 = (fit["sigma0"], fit["rate0"]) if isinstance(fit, dict) else (fit.sigma0, fit.rate0)
+        xx = np.logspace(np.log10(x.min() / 3), np.log10(x.max() * 3), 100)
+        ax.plot(xx, kimberley(xx, s0, r0) / MPA, color="0.3", lw=1,
+                label=f"σ0 = {s0 / MPA:.3g} MPa, ε̇0* = {r0:.2g} 1/s")
+    ax.set_xscale("log")
+    ax.set_xlabel("normalised strain rate ε̇ √(ρ/ρ*) √(E/E*) [1/s]")
+    ax.set_ylabel("UTS [MPa]")
+    ax.legend(fontsize=7)
+    return ax
+
+
+def field(sample, snapshot: dict, ax=None, vmax: float | None = None, magnify: float = 0.0,
+          units: float = 1e-6, title: str | None = None):
+    """Virial σ_xx of each DE (colour) and the intact beams in black (Fig. 10).
+
+    snapshot: {"displacement" (N, 2) m, "bond_alive" (M,), "virial_xx" (N,) Pa, "time"};
+    magnify: displacement magnification (0: reference positions)."""
+    from matplotlib.collections import EllipseCollection, LineCollection
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.5, 6.5 * sample.length[1] / sample.length[0]))
+    x = (sample.position + magnify * np.asarray(snapshot["displacement"])) / units
+    d = 2 * sample.radius / units
+    s = np.asarray(snapshot["virial_xx"]) / MPA
+    vmax = float(np.nanpercentile(np.abs(s), 98)) if vmax is None else vmax / MPA
+    coll = EllipseCollection(d, d, np.zeros_like(d), units="xy", offsets=x,
+                             offset_transform=ax.transData, cmap="coolwarm", edgecolors="none")
+    coll.set_array(s)
+    coll.set_clim(-vmax, vmax)
+    ax.add_collection(coll)
+    alive = np.asarray(snapshot["bond_alive"], bool)
+    width_pts = ax.get_figure().get_size_inches()[0] * 72
+    lw = max(0.03, 0.03 * float(np.mean(d)) / (sample.length[0] / units) * width_pts)
+    ax.add_collection(LineCollection(x[sample.pairs[alive]], colors="k", linewidths=lw))
+    ax.set_xlim(x[:, 0].min() - d.max(), x[:, 0].max() + d.max())
+    ax.set_ylim(x[:, 1].min() - d.max(), x[:, 1].max() + d.max())
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    plt.colorbar(coll, ax=ax, shrink=0.7, label="virial σ_xx [MPa]")
+    if title is None and "time" in snapshot:
+        title = f"t = {float(snapshot['time']) * 1e9:.3g} ns, broken {100 * (1 - alive.mean()):.2g} %"
+    ax.set_title(title or "", fontsize=9)
+    return ax
+
+
+def save(ax_or_fig, path) -> None:
+    fig = ax_or_fig.get_figure() if hasattr(ax_or_fig, "get_figure") else ax_or_fig
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    _plt().close(fig)
