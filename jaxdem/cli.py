@@ -211,7 +211,7 @@ def build_parser():
 
 
 # modules with `register(subparsers, plot_subparsers) -> {name: parser}` (later issues)
-REGISTER: list[str] = ["calibration.cli"]
+REGISTER: list[str] = ["calibration.cli", "jaxdem.cli_sweep"]
 
 
 def main(argv=None) -> int:
