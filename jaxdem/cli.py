@@ -65,7 +65,7 @@ def beam_from_args(args):
     values = {f: getattr(args, f"beam_{f}", getattr(defaults.BEAM, f)) for f in BEAM_FIELDS}
     path = getattr(args, "beam", None)
     if path:
-        from calibration import load_beam
+        from calibration.beamfile import load_beam
         calibrated = load_beam(path)
         argv = getattr(args, "argv", ())
         for f in BEAM_FIELDS:
