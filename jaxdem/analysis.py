@@ -126,6 +126,17 @@ def virial_of_result(result, sample, state=None) -> np.ndarray:
 
 # --- equilibrium ---------------------------------------------------------------------
 
+def window_modulus(history: dict, window: float = 2e-4) -> float:
+    """The study's "average modulus between ε = 0 and 2e-4" (§6.1): least-squares slope
+    of σ̄ against ε over that window whether or not bonds broke in it [Pa] (the engine's
+    `apparent_modulus` stops at the first broken bond, which VL at 1e8 breaks at once)."""
+    eps, sig = np.asarray(history["strain"]), np.asarray(history["stress"])
+    sel = (eps >= 0) & (eps <= window)
+    if np.count_nonzero(sel) < 3:
+        return float("nan")
+    return float(np.polyfit(eps[sel], sig[sel], 1)[0])
+
+
 def balance_ratio(history: dict) -> np.ndarray:
     """σ_Xmin/σ_Xmax over time (NaN where σ_Xmax = 0)."""
     smax = np.asarray(history["stress_xmax"], float)
@@ -155,4 +166,5 @@ def equilibrium_scalars(history: dict, scalars: dict, *, lx: float, density: flo
                 if uts > 0 else float("nan"),
                 balance_at_uts=float(r[k]), balance_max_deviation=dev,
                 t_fail_over_t_eq=t_fail / t_eq if t_eq > 0 else float("nan"),
+                modulus_window=window_modulus(history),
                 **breakage(history))

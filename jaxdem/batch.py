@@ -11,8 +11,8 @@ The batch axis is sharded over `jax.devices()` (a 1-D `Mesh`, `NamedSharding`; p
 a multiple of the device count). After every chunk each member's stop rule is checked
 on its own history (the same rule and chunking as a single run, so a member's numbers
 are those of the single run); with `early_exit` the finished members are dropped and the
-batch is compacted to the next multiple of the device count (one more compilation per
-batch size), so a broken sample stops costing work. `BatchStats` says what that saved.
+batch is compacted to the device count times a power of two (one more compilation
+per size, at most log2 of the batch), so a broken sample stops costing work. `BatchStats` says what that saved.
 """
 
 from __future__ import annotations
@@ -265,6 +265,9 @@ def run(members: list[Member], *, breaking: bool = True, precision: str = "float
     def bucket(count):
         return ndev * math.ceil(count / ndev)
 
+    def compact_size(count):  # powers of two per device: few sizes, few compilations
+        return ndev * (1 << max(0, math.ceil(math.log2(math.ceil(count / ndev)))))
+
     stats = BatchStats(devices=ndev)
     per_chunk = stride * recs
     max_chunks = [max(1, math.ceil(m.n_limit / per_chunk)) for m in members]
@@ -331,10 +334,10 @@ def run(members: list[Member], *, breaking: bool = True, precision: str = "float
             if bar is not None:
                 bar.update(1)
             n_live = sum(live)
-            if early_exit and n_live and bucket(n_live) < len(lanes):
+            if early_exit and n_live and compact_size(n_live) < len(lanes):
                 # compact: the live lanes first, then copies of one of them (ignored)
                 keep = [lane for lane in range(len(lanes)) if live[lane]]
-                order = keep + [keep[0]] * (bucket(n_live) - n_live)
+                order = keep + [keep[0]] * (compact_size(n_live) - n_live)
                 batch = _place(_take(batch, order), sharding)
                 lanes = [lanes[j] for j in order]
                 live = [True] * n_live + [False] * (len(order) - n_live)

@@ -37,7 +37,7 @@ SWEEP_FORMAT = "jaxdem-sweep"
 TABLE_KEYS = ("run", "label", "batch", "protocol", "strain_rate", "n_particles", "n_bonds",
               "void_fraction", "beam_young", "beam_poisson", "beam_radius_ratio",
               "beam_strength", "density", "de_density", "static_young", "static_poisson",
-              "uts", "strain_at_uts", "strain_rate_at_uts", "time_at_uts", "apparent_modulus",
+              "uts", "strain_at_uts", "strain_rate_at_uts", "time_at_uts", "apparent_modulus", "modulus_window",
               "broken_at_uts", "broken_at_null", "broken_final", "strain_at_null",
               "fragments", "components", "loose", "largest_fraction", "t_eq",
               "t_fail_over_t_eq", "equilibrium_rate_max", "balance_at_uts",
