@@ -45,7 +45,7 @@ class Config:
     stride: int = 10
     records: int = 50
     breaking: bool = True
-    reduction: str = "segment_sum"
+    reduction: str = "table"  # gather, no scatter: faster on CPU (bench/step.py)
     energies: bool = True
     precision: str = "float64"
     unroll: int = 1

@@ -103,7 +103,7 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
                  max_steps: int | None = None, max_time: float | None = None,
                  dt_fraction: float = stability.DEFAULT_DT_FRACTION,
                  precision: str = "float64", record_every: int | None = None,
-                 ramp_time: float | None = None, reduction: str = "segment_sum",
+                 ramp_time: float | None = None, reduction: str = "table",
                  stop_when_broken: bool = True, progress: bool = False) -> TensileResult:
     """Dynamic uniaxial tension of `sample` along x.
 
