@@ -38,13 +38,29 @@ def _chord_change(u, geo: Geometry):
     return jnp.real(du), jnp.imag(du)
 
 
+def _bond_law(args):
+    return beam.bond_law(*args)
+
+
+def _no_load(args):
+    z = jnp.zeros_like(args[3])
+    return z, z, z, z, z
+
+
 def bond_columns(u, theta, intact, geo: Geometry, coef, breaking: bool):
     """Masked per-bond loads as columns (F_jx, F_jy, M_i, M_j) (M,), the new intact mask
-    and N (unmasked). F_i = −F_j; moments on the DEs are −M_i, −M_j."""
+    and N (unmasked while any bond is intact; zero once all are broken). F_i = −F_j;
+    moments on the DEs are −M_i, −M_j."""
     dux, duy = _chord_change(u, geo)
     ka, kb = _stiffness(geo, coef)
-    fx, fy, Mi, Mj, N = beam.bond_law(geo.d0[:, 0], geo.d0[:, 1], geo.L0, dux, duy,
-                                      theta[geo.i], theta[geo.j], ka, kb)
+    args = (geo.d0[:, 0], geo.d0[:, 1], geo.L0, dux, duy, theta[geo.i], theta[geo.j], ka, kb)
+    # The law sits in a `lax.cond` because a conditional is a fusion boundary: without it
+    # XLA CPU fuses the whole law into every consumer (each table gather / scatter),
+    # recomputing it per bond end and component — with breaking off (no σ_eq consumer to
+    # force one evaluation) that cost 54 vs 44 cpu ns/bond-step (table) and 70 vs 48
+    # (segment_sum) on 78 k bonds; with the cond, 41 and 45. The predicate is real: a
+    # sample with no intact bond carries no load. (Under vmap the cond becomes a select.)
+    fx, fy, Mi, Mj, N = jax.lax.cond(jnp.any(intact), _bond_law, _no_load, args)
     if breaking:  # σ_eq of equivalent_stress_2d, with reciprocals instead of divisions
         sigma = N * (1.0 / coef.A) + jnp.maximum(jnp.abs(Mi), jnp.abs(Mj)) * (coef.rb / coef.I)
         intact = intact & (jnp.maximum(sigma, 0.0) <= coef.strength)
