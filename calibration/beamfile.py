@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
+from jaxdem.io import atomic_path
 from jaxdem.state import BeamParams
 
 FORMAT, VERSION = "jaxdem-calibration", 1
@@ -59,16 +58,8 @@ def load_beam(path) -> BeamParams:
 
 def write(path, data: dict) -> None:
     """Write `data` (with format/version) as JSON, atomically (temporary file, rename)."""
-    path = Path(path)
     body = dict(format=FORMAT, version=VERSION)
     body.update(data)
-    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=".calib-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(body, f, indent=2, default=float)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "w") as f:
+        json.dump(body, f, indent=2, default=float)
+        f.write("\n")

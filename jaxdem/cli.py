@@ -53,6 +53,9 @@ def add_beam_args(p, strength=True, poisson=True):
     if strength:
         p.add_argument("--beam-strength", type=float, default=b.strength, metavar="PA",
                        help=f"beam failure stress σ_B^f [Pa] (default {b.strength:g})")
+    p.add_argument("--beam", metavar="CALIB.json",
+                   help="beam parameters from a calibration file (`jaxdem calibrate --out`); "
+                        "explicit --beam-* flags override it")
 
 
 BEAM_FIELDS = ("young", "poisson", "radius_ratio", "strength")
@@ -80,7 +83,8 @@ def beam_from_args(args):
 def _static(args) -> int:
     from jaxdem import statics
     sample = load_sample(args.sample)
-    r = statics.moduli(sample, args.beam_young, args.beam_radius_ratio)
+    beam = beam_from_args(args)
+    r = statics.moduli(sample, beam.young, beam.radius_ratio)
     out = dict(young=r.young, poisson=r.poisson, n_particles=sample.n_particles,
                n_bonds=sample.n_bonds)
     print(f"E = {r.young / 1e9:.4g} GPa, ν = {r.poisson:.4g} "
@@ -132,11 +136,8 @@ def _add_tensile(sub):
     p.add_argument("--strain-rate", type=float, default=1e6, metavar="R",
                    help="strain rate ε̇ [1/s] (default 1e6)")
     p.add_argument("--protocol", default="static",
-                   help="initial velocity field: static, linear or quasistatic (default static)")
+                   help="initial velocity field: static, linear, heterogeneous or quasistatic (default static)")
     add_beam_args(p)
-    p.add_argument("--beam", metavar="CALIB.json",
-                   help="beam parameters from a calibration file (`jaxdem calibrate --out`); "
-                        "explicit --beam-* flags override it")
     p.add_argument("--density", type=float, default=None, metavar="KG_M3",
                    help="macroscopic density of the dense material [kg/m³] "
                         "(default: the sample's, 6060 for the embedded samples)")

@@ -90,3 +90,23 @@ def test_entry_point_has_no_traceback(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert r.stderr.strip().startswith("jaxdem: error:") and "Traceback" not in r.stderr
+
+
+def test_beam_file_feeds_static_and_tensile_and_flags_win(sample_file, tmp_path, capsys):
+    from calibration.beamfile import write
+    calib = tmp_path / "calib.json"
+    write(calib, dict(beam_young=1.5e12, beam_poisson=0.25, beam_radius_ratio=0.28,
+                      beam_strength=6e9))
+    assert main(["static", sample_file, "--beam", str(calib), "--json"]) == 0
+    from jaxdem import statics
+    expected = statics.moduli(io.read_sample(sample_file), 1.5e12, 0.28).young
+    assert abs(_json(capsys)["young"] / expected - 1) < 1e-12
+    out = tmp_path / "run.h5"
+    assert main(["tensile", sample_file, "--beam", str(calib), "--beam-strength", "5e9",
+                 "--out", str(out), *TENSILE_FAST]) == 0
+    attrs, _ = io.read_run(out)
+    assert attrs["beam_young"] == 1.5e12 and attrs["beam_radius_ratio"] == 0.28
+    assert attrs["beam_poisson"] == 0.25 and attrs["beam_strength"] == 5e9  # the flag wins
+    calib.write_text('{"beam_young": -1}')
+    assert main(["static", sample_file, "--beam", str(calib)]) == 2
+    assert "beam file" in capsys.readouterr().err
