@@ -5,6 +5,7 @@
     python bench/step.py --sample dense           # the study-size random packing (≈ 25 k DE)
     python bench/step.py --sample FILE.h5 --steps 100 --repeat 10
     XLA_FLAGS=--xla_cpu_enable_concurrency_optimized_scheduler=false python bench/step.py
+    XLA_FLAGS=--xla_force_host_platform_device_count=2 python bench/step.py --sharded off on
 
 Variants: size (triangular lattices of ≈ 2 k, 26 k, 100 k DE, or a sample), float64 /
 float32 (displacement form), reduction by `segment_sum` (scatter) or by the padded
@@ -80,10 +81,17 @@ def _time(run, args, repeat):
     return best, cpu_best
 
 
-def time_variant(sample, precision, reduction, breaking, steps, repeat, batch=1, unroll=1):
+def time_variant(sample, precision, reduction, breaking, steps, repeat, batch=1, unroll=1,
+                 shard=False):
     cfg, geo, params, st, n0 = prepare(sample, precision, reduction, breaking, steps, unroll)
     t0 = time.perf_counter()
-    if batch == 1:
+    if shard:  # bonds split over all devices (jaxdem.sharded), batch 1
+        from jaxdem import sharded
+        sgeo = sharded.shard_geometry(geo, jax.device_count())
+        sst, sgeo = sharded.place(sharded.shard_state(st, sgeo.n_bonds), sgeo)
+        exe, _ = sharded.compiled_chunk(sst, sgeo, params, n0, cfg)
+        args = (sst, sgeo, params, n0)
+    elif batch == 1:
         exe = integrate.run_chunk.lower(st, geo, params, n0, cfg=cfg).compile()
         args = (st, geo, params, n0)
     else:  # B members, same geometry, own state and parameters (E_B varies by 1e-3)
@@ -116,20 +124,26 @@ def main(argv=None):
     p.add_argument("--breaking", nargs="+", default=["on"], choices=["on", "off"])
     p.add_argument("--batch", nargs="+", type=int, default=[1])
     p.add_argument("--unroll", nargs="+", type=int, default=[1])
+    p.add_argument("--sharded", nargs="+", default=["off"], choices=["on", "off"],
+                   help="on: bonds split over all devices (jaxdem.sharded; use with "
+                        "XLA_FLAGS=--xla_force_host_platform_device_count=2 on a CPU)")
     a = p.parse_args(argv)
     kinds = (a.sample or []) + (a.size or ([] if a.sample else ["26k"]))
     print(f"jax {jax.__version__} on {jax.devices()[0].device_kind} ({os.cpu_count()} cores, "
           f"{jax.device_count()} devices); XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
     print(f"{'sample':>10} {'DE':>7} {'bonds':>7} {'precision':9} {'reduction':12} {'brk':3} "
-          f"{'batch':>5} {'unroll':>6} {'µs/step':>9} {'ns/bond-step':>12} {'cpu ns':>7} "
+          f"{'batch':>5} {'unroll':>6} {'shard':>5} {'µs/step':>9} {'ns/bond-step':>12} {'cpu ns':>7} "
           f"{'cpu_util':>8} {'compile s':>9}", flush=True)
     for kind in kinds:
         sample = load(kind)
-        for prec, red, brk, batch, unroll in itertools.product(
-                a.precision, a.reduction, a.breaking, a.batch, a.unroll):
-            r = time_variant(sample, prec, red, brk == "on", a.steps, a.repeat, batch, unroll)
+        for prec, red, brk, batch, unroll, shard in itertools.product(
+                a.precision, a.reduction, a.breaking, a.batch, a.unroll, a.sharded):
+            if shard == "on" and batch != 1:
+                continue
+            r = time_variant(sample, prec, red, brk == "on", a.steps, a.repeat, batch, unroll,
+                             shard == "on")
             print(f"{kind:>10} {sample.n_particles:7d} {sample.n_bonds:7d} {prec:9} {red:12} "
-                  f"{brk:3} {batch:5d} {unroll:6d} {r['us_step']:9.1f} {r['ns_bond_step']:12.2f} "
+                  f"{brk:3} {batch:5d} {unroll:6d} {shard:>5} {r['us_step']:9.1f} {r['ns_bond_step']:12.2f} "
                   f"{r['cpu_ns']:7.2f} {r['cpu_util']:8.2f} {r['compile_s']:9.2f}", flush=True)
     print("reproduce: python bench/step.py " + " ".join(sys.argv[1:] if argv is None else argv))
 

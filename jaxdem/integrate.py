@@ -99,8 +99,12 @@ def coefficients(params: Params, geo: Geometry, units: Units, dtype) -> Coef:
                 k_axial=E * A / geo.L0, k_bend=2.0 * E * I / geo.L0)
 
 
-def step(state: State, geo: Geometry, coef: Coef, cfg: Config) -> State:
-    """One velocity-Verlet step with the X_min/X_max boundary conditions."""
+def step(state: State, geo: Geometry, coef: Coef, cfg: Config,
+         particle_forces: Callable = forces.particle_forces) -> State:
+    """One velocity-Verlet step with the X_min/X_max boundary conditions.
+
+    particle_forces(u, theta, intact, geo, coef, breaking, reduction) -> (f, tau, intact):
+    the force evaluation (`jaxdem.sharded` passes one that sums over bond shards)."""
     dt = coef.dt
     v_half = state.v + 0.5 * dt * state.f * coef.inv_m[:, None]  # half kick
     w_half = state.omega + 0.5 * dt * state.tau * coef.inv_J
@@ -109,8 +113,8 @@ def step(state: State, geo: Geometry, coef: Coef, cfg: Config) -> State:
     t = (state.step + 1).astype(dt.dtype) * dt
     U, V = loading.boundary_motion(t, coef.v_max, coef.ramp_time)
     u = u.at[:, 0].set(jnp.where(geo.fix_x, jnp.where(geo.xmax, U, 0.0), u[:, 0]))
-    f, tau, intact = forces.particle_forces(u, theta, state.intact, geo, coef,
-                                            cfg.breaking, cfg.reduction)
+    f, tau, intact = particle_forces(u, theta, state.intact, geo, coef, cfg.breaking,
+                                     cfg.reduction)
     v = v_half + 0.5 * dt * f * coef.inv_m[:, None]  # half kick
     v = v.at[:, 0].set(jnp.where(geo.fix_x, jnp.where(geo.xmax, V, 0.0), v[:, 0]))
     omega = w_half + 0.5 * dt * tau * coef.inv_J
@@ -207,14 +211,16 @@ class Trajectory:
 
 def simulate(state: State, geo: Geometry, params: Params, cfg: Config, max_steps: int,
              stop: Callable[[dict], str | None] | None = None, progress: bool = False,
-             n_bonds0: int | None = None) -> Trajectory:
+             n_bonds0: int | None = None, compile: Callable | None = None) -> Trajectory:
     """Run chunks until `stop(history)` returns a reason or `max_steps` are done.
 
+    compile(state, geo, params, n_bonds0, cfg) -> (executable, seconds): the chunk runner
+    (default `compiled_chunk`; `jaxdem.sharded` passes its bond-sharded one).
     Raises NonFiniteError naming the first record (step) that went non-finite.
     """
     n_bonds0 = jnp.asarray(geo.n_bonds if n_bonds0 is None else n_bonds0, cfg.dtype)
     params = as_params(params)
-    exe, compile_time = compiled_chunk(state, geo, params, n_bonds0, cfg)
+    exe, compile_time = (compile or compiled_chunk)(state, geo, params, n_bonds0, cfg)
     per_chunk = cfg.stride * cfg.records
     n_chunks = max(1, math.ceil(max_steps / per_chunk))
     chunks, run_time, reason = [], 0.0, "max_steps"
