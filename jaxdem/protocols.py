@@ -9,8 +9,11 @@ is quasi-stationary, and the velocities and spins recorded there are scaled to t
 record after the ramp that closes a window of one wave transit (L_x/C0) over which the
 force balance σ_Xmin/σ_Xmax stayed within `tolerance` (1 %) of 1. The diagnostic (the
 ratio at the record, its worst deviation over the window, the record's time and strain)
-travels with the field. The preliminary run depends on the sample, the beams and the
-density, not on the target rate, so it is cached: a sweep over rates does it once.
+travels with the field. If no window balances within `max_transits`, the best-balanced
+one is taken and `balanced` is False. `average=True` records the mean field over the
+window instead of the instantaneous one (an option; the study records one instant). The
+preliminary run depends on the sample, the beams and the density, not on the target
+rate, so it is cached: a sweep over rates does it once.
 
 `quasistatic_field` is the alternative from one static solve (jaxdem.statics): V_max times
 the displacement field per unit X_max displacement. `field_difference` compares two fields
@@ -100,16 +103,13 @@ def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
     state = integrate.initial_state(rest_state(geo, cfg.dtype), geo, params, cfg)
     window = max(2, int(math.ceil(transit / (stride * dt))))
 
-    def dev(h):
-        return np.abs(h["stress_xmin"] / np.where(h["stress_xmax"] != 0, h["stress_xmax"], np.nan) - 1.0)
-
     n_max = int(math.ceil((ramp + max_transits * transit) / dt / stride))
     n_bonds0 = jnp.asarray(geo.n_bonds, cfg.dtype)
     params = integrate.as_params(params)
     exe, _ = integrate.compiled_chunk(state, geo, params, n_bonds0, cfg)
     recs, vs, ws = [], [], []
     best = (np.inf, None)
-    for k in range(n_max):
+    for _ in range(n_max):
         state, h = exe(state, geo, params, n_bonds0)
         recs.append({key: float(np.asarray(v)[-1]) for key, v in h.items()})
         vs.append(np.array(state.v, np.float64, copy=True))
@@ -124,10 +124,12 @@ def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
             best = (worst, (len(recs), list(vs), list(ws)))
         if worst <= tolerance:
             break
+    if best[1] is None:
+        raise ValueError(f"the preliminary run ended before one transit after the ramp; raise "
+                         f"max_transits (got {max_transits})")
     worst, (n_rec, vs, ws) = best
     recs = recs[:n_rec]
     h = {key: np.array([r[key] for r in recs]) for key in recs[0]}
-    d = dev(h)
     v_rec = float(h["strain_rate"][-1]) * lx  # X_max velocity at the record [m/s]
     if average:  # mean over the balanced window: the DE-scale vibrations average out
         v_last, w_last = np.mean(vs, axis=0), np.mean(ws, axis=0)

@@ -27,7 +27,7 @@ import h5py
 import numpy as np
 
 from jaxdem import analysis, batch, io
-from jaxdem.kimberley import KimberleyFit, fit_kimberley
+from jaxdem.kimberley import fit_kimberley
 from jaxdem.sample.base import Sample
 from jaxdem.state import BeamParams
 
