@@ -11,7 +11,8 @@ normalisation (ε̇0 ∝ 1/√ρ, 1/√E).
 
 Files: one HDF5 sweep file (root attrs format="jaxdem-sweep", version=1, the fits as
 JSON; a group `runs/NNNN` per member laid out as a DESIGN §4 run file: its attrs,
-`history/*`, `snapshots/NNNN/*`, plus `fragments/sizes`) and a tidy CSV, one row per run.
+`history/*`, `snapshots/NNNN/*`, plus `fragments/sizes` and `diagnostics/balance_ratio`
+(σ_Xmin/σ_Xmax per record)) and a tidy CSV, one row per run.
 """
 
 from __future__ import annotations
@@ -238,6 +239,7 @@ def write_sweep(result: SweepResult, path) -> Path:
             for key, v in r.history.items():
                 g.create_dataset(f"history/{key}", data=np.asarray(v))
             g.create_dataset("fragments/sizes", data=np.asarray(r.fragments["sizes"], np.int64))
+            g.create_dataset("diagnostics/balance_ratio", data=analysis.balance_ratio(r.history))
             snaps = list(getattr(r, "snapshots", []) or [])
             if not snaps:  # the final state, as write_run_file stores it, with its virial
                 snaps = [dict(time=float(r.history["time"][-1]),
@@ -275,5 +277,7 @@ def read_sweep(path) -> dict:
             runs.append(dict(attrs={k: (v.decode() if isinstance(v, bytes) else v) for k, v in g.attrs.items()},
                              history={k: g["history"][k][...] for k in g["history"]},
                              snapshots=snaps,
-                             fragments=g["fragments/sizes"][...] if "fragments" in g else None))
+                             fragments=g["fragments/sizes"][...] if "fragments" in g else None,
+                             balance_ratio=g["diagnostics/balance_ratio"][...]
+                             if "diagnostics" in g else None))
         return dict(attrs=dict(f.attrs), fits=json.loads(f.attrs.get("fits", "{}")), runs=runs)

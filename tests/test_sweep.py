@@ -47,6 +47,10 @@ def test_sweep_members_equal_single_runs_and_files_hold_them(swept):
     snap = run0["snapshots"][0]
     assert snap["virial_xx"].shape == (LAT.n_particles,) and snap["bond_alive"].dtype == bool
     assert run0["fragments"].sum() <= LAT.n_particles
+    ratio = run0["balance_ratio"]  # σ_Xmin/σ_Xmax over time
+    h = run0["history"]
+    ok = h["stress_xmax"] != 0
+    np.testing.assert_allclose(ratio[ok], h["stress_xmin"][ok] / h["stress_xmax"][ok])
     with open(d / "s.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 4 and list(rows[0]) == list(TABLE_KEYS)
