@@ -211,7 +211,7 @@ def batch_config(members: list[Member], *, record_every: int | None = None,
 
 
 def run(members: list[Member], *, breaking: bool = True, precision: str = "float64",
-        reduction: str = "segment_sum", record_every: int | None = None,
+        reduction: str | None = None, record_every: int | None = None,
         records: int | None = None, shard: bool = True, early_exit: bool = True,
         stop_when_broken: bool = True, stop="broken", snapshots: int = 0, devices=None,
         progress: bool = False) -> tuple[list[tensile.TensileResult], BatchStats]:
@@ -229,6 +229,9 @@ def run(members: list[Member], *, breaking: bool = True, precision: str = "float
     if not (stop in ("broken", "vanished") or callable(stop)):
         raise ValueError(f"unknown stop rule {stop!r}; choose broken, vanished or a callable")
     wall0 = time.perf_counter()
+    if reduction is None:  # tensile_test's default, so members equal single runs
+        import inspect
+        reduction = inspect.signature(tensile.tensile_test).parameters["reduction"].default
     stride, recs = batch_config(members, record_every=record_every, records=records)
     s0 = members[0].sample
     units = Units.for_sample(s0.mean_radius, s0.de_density)
