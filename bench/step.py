@@ -4,6 +4,7 @@
     python bench/step.py --size 2k 26k 100k --batch 1 8 --breaking on off
     python bench/step.py --sample dense           # the study-size random packing (≈ 25 k DE)
     python bench/step.py --sample FILE.h5 --steps 100 --repeat 10
+    python bench/step.py --skips                  # savings of the scene switches
     XLA_FLAGS=--xla_cpu_enable_concurrency_optimized_scheduler=false python bench/step.py
     XLA_FLAGS=--xla_force_host_platform_device_count=2 python bench/step.py --sharded off on
 
@@ -21,6 +22,7 @@ that other jobs inflate least. Batched figures are per member (ns per bond-step 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import os
 import sys
@@ -111,6 +113,90 @@ def time_variant(sample, precision, reduction, breaking, steps, repeat, batch=1,
                 cpu_ns=1e9 * cpu / per, cpu_util=cpu / wall, compile_s=compile_s)
 
 
+def skips(repeat=3, parts=("stride", "field", "static", "early", "batch", "snapshots")):
+    """Savings of the static switches of a scene (DESIGN §5), on the embedded porous sample
+    (2 031 DE, 6 090 bonds) and the 26k lattice. Prints one line per switch."""
+    import numpy as np
+    from jaxdem import batch, protocols, statics, tensile
+    from jaxdem.defaults import sample_path
+    from jaxdem.state import BeamParams as BP
+
+    def best(fn, n=repeat):
+        ts = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            out = fn()
+            ts.append(time.perf_counter() - t0)
+        return min(ts), out
+
+    porous = io.read_sample(sample_path("porous"))
+    beam = BP()
+    print("switch | off (s) | on (s) | saving", flush=True)
+    # record stride and the strain-energy record (26k lattice, 2000 steps, breaking on)
+    lat = load("26k")
+    for stride, energies in ((1, True), (10, True), (100, True), (10, False), (100, False)) * (
+            "stride" in parts):
+        cfg, geo, params, st, n0 = prepare(lat, "float64", "table", True, stride)
+        cfg = dataclasses.replace(cfg, records=max(1, 400 // stride), energies=energies)
+        exe = integrate.run_chunk.lower(st, geo, params, n0, cfg=cfg).compile()
+        w, c = _time(exe, (st, geo, params, n0), repeat)
+        print(f"stride {stride:3d}, energies {energies!s:5}: {1e6 * w / 400:8.1f} µs/step, "
+              f"cpu {1e6 * c / 400:8.1f} µs/step (26k lattice, {400} steps)", flush=True)
+    # preliminary run (heterogeneous) vs one static solve (quasistatic); caches cleared
+    def static_solve():
+        statics._CACHE.clear()
+        return statics.tensile(porous, float(beam.young), float(beam.radius_ratio))
+
+    if 'field' in parts:
+        protocols.heterogeneous_field(porous, beam, porous.de_density, cache=False)  # compile
+        t_h, _ = best(lambda: protocols.heterogeneous_field(porous, beam, porous.de_density,
+                                                             cache=False), 2)
+        t_s, st_res = best(static_solve)
+        t_q, _ = best(lambda: protocols.quasistatic_field(porous, beam, static_solve()))
+        print(f"no preliminary run | heterogeneous field (preliminary run) {t_h:.2f} s | "
+              f"quasistatic field incl. its static solve {t_q:.3f} s | {t_h / t_q:.0f}×", flush=True)
+    # static solve vs a dynamic run for the elastic question (E, ν)
+    if 'static' in parts:
+        kw = dict(strain_rate=1e6, protocol="quasistatic", breaking=False)
+        t_s, st_res = best(static_solve)
+        tensile.tensile_test(porous, **kw)  # compile
+        t_d, dyn = best(lambda: tensile.tensile_test(porous, **kw), 2)
+        print(f"static solve | dynamic 1e6 1/s to 3e-4 without breaking {t_d:.2f} s "
+              f"({dyn.scalars['n_steps']} steps, E_app {dyn.scalars['apparent_modulus'] / 1e9:.1f} GPa)"
+              f" | static {t_s:.3f} s (E {st_res.young / 1e9:.1f} GPa, ν {st_res.poisson:.3f}) | "
+              f"{t_d / t_s:.0f}×", flush=True)
+    # early stop on a broken sample (1e6 1/s: a single crack long before the 5e-3 limit)
+    if 'early' in parts:
+        kw = dict(strain_rate=1e6, protocol="quasistatic")
+        tensile.tensile_test(porous, **kw)  # compile
+        t_on, r_on = best(lambda: tensile.tensile_test(porous, **kw), 2)
+        t_off, r_off = best(lambda: tensile.tensile_test(porous, stop_when_broken=False, **kw), 2)
+        print(f"early stop | 1e6 1/s to 5e-3: {t_off:.2f} s ({r_off.scalars['n_steps']} steps) | "
+              f"stop when broken {t_on:.2f} s ({r_on.scalars['n_steps']} steps) | "
+              f"{t_off / t_on:.1f}×", flush=True)
+    # masked finished members of a vmapped batch: early_exit compacts them away
+    if 'batch' in parts:
+        rates = (1e8, 1e8, 1e8, 2e7)
+        members = [batch.prepare(porous, strain_rate=r, protocol="quasistatic") for r in rates]
+        out = {}
+        for ee in (True, False, True):  # the first call compiles every size
+            t0 = time.perf_counter()
+            res, stats = batch.run(members, early_exit=ee, shard=False)
+            out[ee] = (time.perf_counter() - t0, stats, [r.scalars["uts"] for r in res])
+        (w0, s0, u0), (w1, s1, u1) = out[False], out[True]
+        print(f"finished members (batch of {len(rates)}: {rates}) | early_exit off: run "
+              f"{s0.run_time_s:.2f} s, {s0.lane_steps} lane-steps | on: run {s1.run_time_s:.2f} s, "
+              f"{s1.lane_steps} lane-steps, sizes {sorted(set(s1.batch_sizes), reverse=True)} | "
+              f"{s0.run_time_s / s1.run_time_s:.1f}× run; same UTS: {np.allclose(u0, u1, rtol=1e-12)}",
+              flush=True)
+    # snapshots in a batch (host copies of the state at every chunk end)
+    members = [batch.prepare(porous, strain_rate=2e7, protocol="quasistatic")] * ("snapshots" in parts)
+    for n_snap in (0, 4, 0, 4) * ("snapshots" in parts):
+        t0 = time.perf_counter()
+        batch.run(members, snapshots=n_snap, shard=False)
+        print(f"snapshots {n_snap}: {time.perf_counter() - t0:.2f} s wall (2e7 member)", flush=True)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sample", nargs="+", default=None,
@@ -127,7 +213,13 @@ def main(argv=None):
     p.add_argument("--sharded", nargs="+", default=["off"], choices=["on", "off"],
                    help="on: bonds split over all devices (jaxdem.sharded; use with "
                         "XLA_FLAGS=--xla_force_host_platform_device_count=2 on a CPU)")
+    p.add_argument("--skips", nargs="*", default=None,
+                   help="measure the savings of the scene switches instead (docs §3): "
+                        "stride field static early batch snapshots (default all)")
     a = p.parse_args(argv)
+    if a.skips is not None:
+        skips(parts=a.skips or ("stride", "field", "static", "early", "batch", "snapshots"))
+        return
     kinds = (a.sample or []) + (a.size or ([] if a.sample else ["26k"]))
     print(f"jax {jax.__version__} on {jax.devices()[0].device_kind} ({os.cpu_count()} cores, "
           f"{jax.device_count()} devices); XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")

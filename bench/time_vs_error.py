@@ -3,6 +3,10 @@
     python bench/time_vs_error.py                       # embedded porous sample, 1e5/1e7/1e8 1/s
     python bench/time_vs_error.py --rates 1e7 1e8 --out docs/figures/tve
     python bench/time_vs_error.py --sample study        # the 22.6 k-DE study sample (hours at 1e5)
+    python bench/time_vs_error.py --rates 1e5 --fractions 0.05 0.15 0.35 --float32 0.15 \
+        --strides --radii --out docs/figures/time_vs_error_1e5
+    python bench/time_vs_error.py --sample study --rates 1e7 1e8 --fractions 0.05 0.15 0.35 \
+        --float32 0.15 --strides 4 --out docs/figures/time_vs_error_study
 
 For each strain rate, one factor at a time is varied about the defaults (Δt = 0.15 Δt_c,
 float64, the automatic record stride, the sample as given): Δt fraction 0.05–0.5,
@@ -81,6 +85,10 @@ def main(argv=None):
                     help="finer r̄ [m] for the resolution family (embedded sample only; pores "
                          "must stay ≥ 5 DE diameters wide, so coarser r̄ cannot keep them)")
     ap.add_argument("--resolution-rates", nargs="+", type=float, default=[1e7, 1e8])
+    ap.add_argument("--float32", nargs="*", type=float, default=[0.05, 0.15, 0.35],
+                    help="Δt fractions of the float32 family")
+    ap.add_argument("--strides", nargs="*", type=int, default=[4, 16],
+                    help="record-stride multiples of the stride family")
     ap.add_argument("--out", default="docs/figures/time_vs_error")
     a = ap.parse_args(argv)
     if a.sample == "porous":
@@ -107,9 +115,9 @@ def main(argv=None):
         base_stride = ref["stride"]
         todo = [("dt", f"{f:g}", dict(fraction=f)) for f in a.fractions]
         todo += [("float32", f"{f:g}", dict(fraction=f, precision="float32"))
-                 for f in (0.05, 0.15, 0.35)]
+                 for f in a.float32]
         todo += [("stride", f"x{m}", dict(stride_mult=m, base_stride=base_stride))
-                 for m in (4, 16)]
+                 for m in a.strides]
         for family, setting, kw in todo:
             r = ref if (family == "dt" and kw["fraction"] == min(a.fractions)) else run(sample, rate, **kw)
             rows.append(dict(rate=rate, family=family, setting=setting, **r, **errors(r, ref)))
