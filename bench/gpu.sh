@@ -21,6 +21,8 @@ python3 -c "import jax; print(jax.__version__, jax.devices(), jax.devices()[0].d
 nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv | tee -a "$OUT/device.txt"
 timeout 300 python3 bench/step.py --size 26k --precision float64 float32 \
   --reduction segment_sum table --batch 1 8 32 --steps 200 --repeat 5 2>&1 | tee "$OUT/step.txt"
+timeout 120 python3 bench/step.py --size 26k --precision float64 float32 --reduction table \
+  --breaking off --batch 1 32 --steps 200 --repeat 5 2>&1 | tee -a "$OUT/step.txt"  # no σ_eq
 timeout 120 python3 bench/step.py --size 100k --precision float32 --reduction segment_sum table \
   --batch 1 --steps 200 --repeat 5 2>&1 | tee -a "$OUT/step.txt"
 timeout 120 python3 - <<'PY' 2>&1 | tee "$OUT/tensile_1e7.txt"

@@ -124,3 +124,18 @@ def test_float32_forces_match_float64():
     assert f32.dtype == jnp.float32
     np.testing.assert_allclose(f32, f64, rtol=0, atol=2e-4 * float(jnp.abs(f64).max()))
     np.testing.assert_allclose(t32, t64, rtol=0, atol=2e-4 * float(jnp.abs(t64).max()))
+
+
+def test_law_behind_the_cond_gives_the_same_loads_and_none_when_all_bonds_broke():
+    s, units, geo, st, params, coef = _system()
+    cols, _, N = forces.bond_columns(st.u, st.theta, st.intact, geo, coef, False)
+    ref = beam.bond_law(geo.d0[:, 0], geo.d0[:, 1], geo.L0, *forces._chord_change(st.u, geo),
+                        st.theta[geo.i], st.theta[geo.j], coef.k_axial, coef.k_bend)
+    for a, b in zip(cols + (N,), ref[:4] + ref[4:]):
+        # every bond intact: the law itself (compiled vs op by op: FMA contraction only)
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15 * float(jnp.abs(b).max()))
+    broken = jnp.zeros_like(st.intact)
+    for red in forces.REDUCTIONS:
+        f, tau, intact = forces.particle_forces(st.u, st.theta, broken, geo, coef, True, red)
+        assert not bool(intact.any())
+        assert float(jnp.abs(f).max()) == 0.0 and float(jnp.abs(tau).max()) == 0.0
