@@ -25,88 +25,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxdem import integrate, loading, measure, stability, statics, tensile
+from jaxdem import integrate, measure, tensile
 from jaxdem.sample.base import Sample
-from jaxdem.state import BeamParams, Geometry, Params, make_geometry, rest_state
+from jaxdem.state import Geometry, Params, make_geometry, rest_state
 from jaxdem.units import Units
 
 
-@dataclasses.dataclass
-class Member:
-    """One prepared tensile run (host side). Times [s], rates [1/s], SI throughout."""
-
-    sample: Sample
-    strain_rate: float
-    protocol: str
-    beam: BeamParams
-    density: float | None
-    de_density: float
-    dt: float
-    dt_critical: float
-    static: statics.StaticResult
-    t_eq: float
-    wave_speed: float
-    lx: float
-    rho: float
-    ramp_time: float
-    v_max: float
-    n_limit: int
-    max_strain: float
-    max_steps: int | None
-    max_time: float | None
-    dt_fraction: float
-    v0: np.ndarray  # (N, 2) SI
-    w0: np.ndarray  # (N,) SI
-    field_info: dict
-    label: str = ""
+Member = tensile.Plan  # one prepared tensile run (host side)
 
 
-def prepare(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "heterogeneous",
-            beam: BeamParams = BeamParams(), density: float | None = None,
-            breaking: bool = True, max_strain: float | None = None,
-            max_steps: int | None = None, max_time: float | None = None,
-            dt_fraction: float = stability.DEFAULT_DT_FRACTION, precision: str = "float64",
-            ramp_time: float | None = None, label: str = "") -> Member:
-    """Everything `tensile_test` derives before its first step (same rules, same checks)."""
-    loading.check_protocol(protocol)
-    rate = tensile._positive("strain rate", strain_rate)
-    beam = tensile.check_beam(beam)
-    rho_de = tensile.de_density(sample, density)
-    if max_strain is None:
-        max_strain = 5e-3 if breaking else 3e-4
-    max_strain = tensile._positive("max strain", max_strain)
-    if max_steps is not None and int(max_steps) < 1:
-        raise ValueError(f"max steps must be >= 1, got {max_steps!r}")
-    young, lam = float(beam.young), float(beam.radius_ratio)
-    dt, dtc = stability.time_step(sample, young, lam, rho_de, dt_fraction)
-    static = statics.tensile(sample, young, lam)
-    lx = float(sample.extent()[0])
-    rho = rho_de * sample.de_volume.sum() / sample.volume
-    c0 = math.sqrt(static.young / rho)
-    t_eq = tensile.EQUILIBRIUM_TRANSITS * lx / c0
-    if ramp_time is None:
-        ramp_time = t_eq if protocol == "static" else 0.0
-    elif protocol != "static" and ramp_time:
-        raise ValueError(f"a velocity ramp applies to the static protocol only, not {protocol!r}")
-    v_max = rate * lx
-    t_limit = max_strain / rate + 0.5 * ramp_time
-    if max_time is not None:
-        t_limit = min(t_limit, tensile._positive("max time", max_time))
-    n_limit = math.ceil(t_limit / dt)
-    if max_steps is not None:
-        n_limit = min(n_limit, int(max_steps))
-    units = Units.for_sample(sample.mean_radius, sample.de_density)
-    info: dict = {}
-    v0, w0 = tensile.initial_velocity(protocol, sample, units, v_max, static, beam=beam,
-                                      de_density=rho_de, dt_fraction=dt_fraction,
-                                      precision=precision, info=info)
-    return Member(sample=sample, strain_rate=rate, protocol=protocol, beam=beam, density=density,
-                  de_density=rho_de, dt=dt, dt_critical=dtc, static=static, t_eq=t_eq,
-                  wave_speed=c0, lx=lx, rho=rho, ramp_time=float(ramp_time), v_max=v_max,
-                  n_limit=int(n_limit), max_strain=max_strain, max_steps=max_steps,
-                  max_time=max_time, dt_fraction=float(dt_fraction),
-                  v0=np.asarray(v0) * units.velocity, w0=np.asarray(w0) / units.time,
-                  field_info=info, label=label)
+def prepare(sample: Sample, *, protocol: str = "heterogeneous", **kwargs) -> Member:
+    """`tensile.prepare` with the sweeps' default protocol (heterogeneous)."""
+    return tensile.prepare(sample, protocol=protocol, **kwargs)
 
 
 @dataclasses.dataclass
@@ -276,7 +206,7 @@ def run(members: list[Member], *, breaking: bool = True, precision: str = "float
     max_chunks = [max(1, math.ceil(m.n_limit / per_chunk)) for m in members]
 
     def rule_for(m):  # tensile_test's rule: broken_stop with a window of one t_eq
-        settle = max(10, math.ceil(m.t_eq / (stride * m.dt)))
+        settle = m.stop_window(stride)
         if stop == "broken":
             return lambda h: measure.broken_stop(h, settle=settle)
         if stop == "vanished":

@@ -97,6 +97,90 @@ def initial_velocity(protocol: str, sample: Sample, units: Units, v_max: float,
     raise ValueError(f"protocol {protocol!r} is not available; choose one of {loading.PROTOCOLS}")
 
 
+@dataclasses.dataclass
+class Plan:
+    """One prepared tensile run (host side): everything derived before the first step.
+    Times [s], rates [1/s], SI throughout; v0, w0 the protocol's initial field."""
+
+    sample: Sample
+    strain_rate: float
+    protocol: str
+    beam: BeamParams
+    density: float | None
+    de_density: float
+    dt: float
+    dt_critical: float
+    static: statics.StaticResult
+    t_eq: float
+    wave_speed: float
+    lx: float
+    rho: float
+    ramp_time: float
+    v_max: float
+    n_limit: int
+    max_strain: float
+    max_steps: int | None
+    max_time: float | None
+    dt_fraction: float
+    v0: np.ndarray  # (N, 2) [m/s]
+    w0: np.ndarray  # (N,) [rad/s]
+    field_info: dict
+    label: str = ""
+
+    def stop_window(self, stride: int) -> int:
+        """Records in one t_eq (at least 10): the broken-sample rule's averaging window."""
+        return max(10, math.ceil(self.t_eq / (stride * self.dt)))
+
+
+def prepare(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "static",
+            beam: BeamParams = BeamParams(), density: float | None = None,
+            breaking: bool = True, max_strain: float | None = None,
+            max_steps: int | None = None, max_time: float | None = None,
+            dt_fraction: float = stability.DEFAULT_DT_FRACTION, precision: str = "float64",
+            ramp_time: float | None = None, label: str = "") -> Plan:
+    """Check the inputs and derive ρ_DE, Δt, the static E, t_eq, the ramp, V_max, the step
+    limit and the protocol's initial field (arguments as `tensile_test`)."""
+    loading.check_protocol(protocol)
+    rate = _positive("strain rate", strain_rate)
+    beam = check_beam(beam)
+    rho_de = de_density(sample, density)
+    if max_strain is None:
+        max_strain = 5e-3 if breaking else 3e-4
+    max_strain = _positive("max strain", max_strain)
+    if max_steps is not None and int(max_steps) < 1:
+        raise ValueError(f"max steps must be >= 1, got {max_steps!r}")
+    young, lam = float(beam.young), float(beam.radius_ratio)
+    dt, dtc = stability.time_step(sample, young, lam, rho_de, dt_fraction)
+    static = statics.tensile(sample, young, lam)
+    lx = float(sample.extent()[0])
+    rho = rho_de * sample.de_volume.sum() / sample.volume
+    c0 = math.sqrt(static.young / rho)
+    t_eq = EQUILIBRIUM_TRANSITS * lx / c0
+    if ramp_time is None:
+        ramp_time = t_eq if protocol == "static" else 0.0
+    elif protocol != "static" and ramp_time:
+        raise ValueError(f"a velocity ramp applies to the static protocol only, not {protocol!r}")
+    v_max = rate * lx
+    t_limit = max_strain / rate + 0.5 * ramp_time
+    if max_time is not None:
+        t_limit = min(t_limit, _positive("max time", max_time))
+    n_limit = math.ceil(t_limit / dt)
+    if max_steps is not None:
+        n_limit = min(n_limit, int(max_steps))
+    units = Units.for_sample(sample.mean_radius, sample.de_density)
+    info: dict = {}
+    v0, w0 = initial_velocity(protocol, sample, units, v_max, static, beam=beam,
+                              de_density=rho_de, dt_fraction=dt_fraction,
+                              precision=precision, info=info)
+    return Plan(sample=sample, strain_rate=rate, protocol=protocol, beam=beam, density=density,
+                de_density=rho_de, dt=dt, dt_critical=dtc, static=static, t_eq=t_eq,
+                wave_speed=c0, lx=lx, rho=rho, ramp_time=float(ramp_time), v_max=v_max,
+                n_limit=int(n_limit), max_strain=max_strain, max_steps=max_steps,
+                max_time=max_time, dt_fraction=float(dt_fraction),
+                v0=np.asarray(v0) * units.velocity, w0=np.asarray(w0) / units.time,
+                field_info=info, label=label)
+
+
 def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "static",
                  beam: BeamParams = BeamParams(), density: float | None = None,
                  breaking: bool = True, max_strain: float | None = None,
@@ -115,35 +199,14 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
     static protocol's rise time [s] (default t_eq).
     """
     wall0 = time.perf_counter()
-    loading.check_protocol(protocol)
-    rate = _positive("strain rate", strain_rate)
-    beam = check_beam(beam)
-    rho_de = de_density(sample, density)
-    if max_strain is None:
-        max_strain = 5e-3 if breaking else 3e-4
-    max_strain = _positive("max strain", max_strain)
-    if max_steps is not None and int(max_steps) < 1:
-        raise ValueError(f"max steps must be >= 1, got {max_steps!r}")
+    plan = prepare(sample, strain_rate=strain_rate, protocol=protocol, beam=beam,
+                   density=density, breaking=breaking, max_strain=max_strain,
+                   max_steps=max_steps, max_time=max_time, dt_fraction=dt_fraction,
+                   precision=precision, ramp_time=ramp_time)
+    beam, rho_de, dt, dtc, static = plan.beam, plan.de_density, plan.dt, plan.dt_critical, plan.static
+    rate, lx, rho, c0, t_eq = plan.strain_rate, plan.lx, plan.rho, plan.wave_speed, plan.t_eq
+    ramp_time, v_max, n_limit, max_strain = plan.ramp_time, plan.v_max, plan.n_limit, plan.max_strain
     young, lam = float(beam.young), float(beam.radius_ratio)
-    dt, dtc = stability.time_step(sample, young, lam, rho_de, dt_fraction)
-
-    static = statics.tensile(sample, young, lam)
-    lx = float(sample.extent()[0])
-    rho = rho_de * sample.de_volume.sum() / sample.volume
-    c0 = math.sqrt(static.young / rho)
-    t_eq = EQUILIBRIUM_TRANSITS * lx / c0
-    if ramp_time is None:
-        ramp_time = t_eq if protocol == "static" else 0.0
-    elif protocol != "static" and ramp_time:
-        raise ValueError(f"a velocity ramp applies to the static protocol only, not {protocol!r}")
-    v_max = rate * lx
-
-    t_limit = max_strain / rate + 0.5 * ramp_time
-    if max_time is not None:
-        t_limit = min(t_limit, _positive("max time", max_time))
-    n_limit = math.ceil(t_limit / dt)
-    if max_steps is not None:
-        n_limit = min(n_limit, int(max_steps))
     stride = int(record_every) if record_every else _stride(n_limit)
     records = RECORDS_PER_CHUNK  # fixed, so only the stride can change the compiled chunk
 
@@ -152,17 +215,15 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
                            reduction=reduction, precision=precision)
     geo = make_geometry(sample, units, cfg.dtype)
     params = Params(beam=beam, de_density=rho_de, dt=dt, v_max=v_max, ramp_time=ramp_time)
-    field_info: dict = {}
-    v0, w0 = initial_velocity(protocol, sample, units, v_max, static, beam=beam,
-                              de_density=rho_de, dt_fraction=dt_fraction, precision=precision,
-                              info=field_info)
-    state = dataclasses.replace(rest_state(geo, cfg.dtype), v=jnp.asarray(v0, cfg.dtype),
-                                omega=jnp.asarray(w0, cfg.dtype))
+    field_info = plan.field_info
+    state = dataclasses.replace(rest_state(geo, cfg.dtype),
+                                v=jnp.asarray(plan.v0 / units.velocity, cfg.dtype),
+                                omega=jnp.asarray(plan.w0 * units.time, cfg.dtype))
     state = integrate.initial_state(state, geo, params, cfg)
 
     def stop(h):
         if stop_when_broken and breaking:
-            return measure.broken_stop(h, settle=max(10, math.ceil(t_eq / (stride * dt))))
+            return measure.broken_stop(h, settle=plan.stop_window(stride))
         return None
 
     traj = integrate.simulate(state, geo, params, cfg, n_limit, stop=stop, progress=progress)
