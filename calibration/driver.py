@@ -278,7 +278,7 @@ def calibrate(sample: Sample, targets: Targets = Targets(), *, beam: BeamParams 
 
     try:
         if method == "gradient":
-            x = _descend(x0, forward1, jac_fn, st1, keys, tgt, max_iter, max_log_step, optimizer)
+            _descend(x0, forward1, jac_fn, st1, keys, tgt, max_iter, max_log_step, optimizer)
         else:
             _derivative_free(x0, forward1, st1, keys, tgt, max_iter)
     except _Done:

@@ -28,18 +28,14 @@ as functions of the beam parameters (E_B, λ = R_B/r̄, σ_B^f).
 
 from __future__ import annotations
 
-import dataclasses
-import math
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from calibration import sparse
-from jaxdem import integrate, loading, stability, statics, tensile
+from jaxdem import statics
 from jaxdem.sample.base import Sample
-from jaxdem.state import BeamParams, Params, boundary_groups, make_geometry, rest_state
-from jaxdem.units import Units
+from jaxdem.state import BeamParams, boundary_groups
 
 
 # --- 1. statics with implicit differentiation ---------------------------------------

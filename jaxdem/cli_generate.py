@@ -13,7 +13,7 @@ import argparse
 import json
 
 from jaxdem.io import read_sample, write_sample
-from jaxdem.sample.base import Sample, SampleError
+from jaxdem.sample.base import Sample
 
 
 def summary(sample: Sample) -> dict:
