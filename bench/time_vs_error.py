@@ -62,7 +62,10 @@ def errors(row, ref):
     for k in ("uts", "modulus"):
         e[f"err_{k}"] = abs(row[k] / ref[k] - 1) if np.isfinite(row[k]) and ref[k] else float("nan")
     e["err_broken"] = abs(row["broken"] - ref["broken"]) / max(ref["broken"], 1e-12)
-    e["err_max"] = float(np.nanmax([e["err_uts"], e["err_modulus"], e["err_broken"]]))
+    errs = [e["err_uts"], e["err_modulus"], e["err_broken"]]
+    # a quantity the run could not measure (e.g. too few records in the modulus window)
+    # counts as a 100 % error: such a setting is not on the front
+    e["err_max"] = 1.0 if np.any(np.isnan(errs)) else float(max(errs))
     return e
 
 
@@ -90,7 +93,16 @@ def main(argv=None):
     ap.add_argument("--strides", nargs="*", type=int, default=[4, 16],
                     help="record-stride multiples of the stride family")
     ap.add_argument("--out", default="docs/figures/time_vs_error")
+    ap.add_argument("--replot", default=None, help="redraw OUT.png from a JSON table (no runs)")
     a = ap.parse_args(argv)
+    if a.replot:
+        rows = json.loads(Path(a.replot).read_text())
+        for r in rows:
+            errs = [r["err_uts"], r["err_modulus"], r["err_broken"]]
+            r["err_max"] = 1.0 if np.any(np.isnan(errs)) else float(max(errs))
+        plot(rows, Path(a.replot).with_suffix(""))
+        Path(a.replot).write_text(json.dumps(rows, indent=1))
+        return
     if a.sample == "porous":
         sample = io.read_sample(sample_path("porous"))
     elif a.sample == "study":
