@@ -183,7 +183,7 @@ def skips(repeat=3, parts=("stride", "field", "static", "early", "batch", "snaps
             t0 = time.perf_counter()
             res, stats = batch.run(members, early_exit=ee, shard=False)
             out[ee] = (time.perf_counter() - t0, stats, [r.scalars["uts"] for r in res])
-        (w0, s0, u0), (w1, s1, u1) = out[False], out[True]
+        (_, s0, u0), (_, s1, u1) = out[False], out[True]
         print(f"finished members (batch of {len(rates)}: {rates}) | early_exit off: run "
               f"{s0.run_time_s:.2f} s, {s0.lane_steps} lane-steps | on: run {s1.run_time_s:.2f} s, "
               f"{s1.lane_steps} lane-steps, sizes {sorted(set(s1.batch_sizes), reverse=True)} | "
