@@ -15,6 +15,7 @@
    porous sample, at vanishing (× 1e-6) and at finite initial motion (u 0.003 r̄, v and ω
    0.01 internal units), against Δt_c of eq. 8 and the linear limit 2/ω_max that
    `stability.time_step` enforces.
+   edge: max E/E0 at fixed fractions 0.9–1.001 of that limit, both amplitudes.
 3. gradient: d(strain energy after 1e4 steps)/dE_B and /dρ_DE by forward mode
    (`jax.jvp`) and by reverse mode with a checkpointed scan body, against central
    differences.
@@ -148,6 +149,28 @@ def blowup(sample, name, scale=1.0, tol=1e-3):
                 empirical_over_exact=0.5 * (lo + hi) / limit, first_refused_fraction=refused)
 
 
+def edge(sample, fractions=(0.9, 0.95, 0.98, 0.99, 0.999, 1.001), steps=20_000):
+    """max E/E0 over `steps` at fixed fractions of 2/ω_max, linear (× 1e-6) and finite motion."""
+    rows = []
+    limit = stability.stability_limit(sample, BEAM.young, BEAM.radius_ratio, sample.de_density)
+    for scale in (1e-6, 1.0):
+        units, geo, st, _ = free_system(sample, amp=0.003)
+        st = dataclasses.replace(st, u=scale * st.u, v=scale * st.v, omega=scale * st.omega)
+        for f in fractions:
+            cfg = integrate.Config(units=units, stride=steps // 200, records=200, breaking=False)
+            p = Params(beam=BEAM, de_density=sample.de_density, dt=f * limit)
+            try:
+                tr = integrate.simulate(integrate.initial_state(st, geo, p, cfg), geo, p, cfg, steps)
+                e = tr.history["kinetic_energy"] + tr.history["strain_energy"]
+                rows.append(dict(amplitude=scale, of_limit=f, max_growth=float(e.max() / e[0]),
+                                 non_finite_step=None))
+            except integrate.NonFiniteError as err:
+                step = int(str(err).split("by step ")[1].split()[0])
+                rows.append(dict(amplitude=scale, of_limit=f, max_growth=float("inf"),
+                                 non_finite_step=step))
+    return rows
+
+
 def gradient(sample, steps=10_000):
     units, geo, st0, dtc = free_system(sample, amp=0.003)
     cfg = integrate.Config(units=units, breaking=False)
@@ -183,7 +206,7 @@ def gradient(sample, steps=10_000):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--parts", nargs="+", default=["energy", "blowup", "gradient"])
+    ap.add_argument("--parts", nargs="+", default=["energy", "blowup", "edge", "gradient"])
     ap.add_argument("--steps", type=int, default=1_000_000)
     ap.add_argument("--fractions", nargs="+", type=float, default=[0.05, 0.1, 0.2, 0.4])
     ap.add_argument("--grad-steps", type=int, default=10_000)
@@ -224,6 +247,14 @@ def main(argv=None):
             print(f"{r['sample']:16} {r['n_de']:5d} {r['amplitude']:9.0e} {r['exact_limit_over_dtc']:10.4f} "
                   f"{r['empirical_over_dtc']:14.4f} {r['empirical_over_exact']:15.4f} "
                   f"{r['first_refused_fraction']:13.3f}", flush=True)
+    if "edge" in a.parts:
+        rows = edge(triangular_lattice(10, 9))
+        res["edge"] = rows
+        print("10×9 lattice, 20 000 steps at fixed fractions of 2/ω_max: max E/E0")
+        for r in rows:
+            nf = f"non-finite by step {r['non_finite_step']}" if r["non_finite_step"] else ""
+            print(f"  motion × {r['amplitude']:g}  {r['of_limit']:.3f}  {r['max_growth']:.3g} {nf}",
+                  flush=True)
     if "gradient" in a.parts:
         g = gradient(triangular_lattice(10, 9), a.grad_steps)
         res["gradient"] = g
