@@ -1,7 +1,7 @@
 """One cohesive Euler–Bernoulli beam in 2D: energy, closed-form forces, failure stress.
 
 Chord d = d0 + (u_j − u_i), L = |d|, e = d/L, n = (−e_y, e_x); chord rotation
-β = atan2(d0 × d, d0 · d) (already wrapped to (−π, π]); φ_i = θ_i − β, φ_j = θ_j − β.
+β = atan2(d0 × d, d0 · d) ∈ (−π, π]; φ_i = θ_i − β, φ_j = θ_j − β, wrapped to [−π, π].
 
     U = ½ (E A / L0)(L − L0)² + (2 E I / L0)(φ_i² + φ_i φ_j + φ_j²)
 
@@ -62,6 +62,13 @@ def section(radius_ratio, mean_radius):
     return rb, jnp.pi * rb**2, 0.25 * jnp.pi * rb**4
 
 
+def wrap_angle(a):
+    """a wrapped to [−π, π]: end rotations relative to the chord are small for an intact
+    bond, so a DE or fragment that has turned past π (β jumps by 2π) feels no spurious
+    moment."""
+    return a - (2.0 * math.pi) * jnp.round(a * (0.5 / math.pi))
+
+
 def kinematics(d0x, d0y, L0, dux, duy):
     """(d_x, d_y, L, L − L0, β) of a chord, elementwise."""
     dx, dy = d0x + dux, d0y + duy
@@ -76,7 +83,7 @@ def bond_law(d0x, d0y, L0, dux, duy, theta_i, theta_j, k_axial, k_bend):
 
     k_axial = E A / L0, k_bend = 2 E I / L0 (per bond or scalar)."""
     dx, dy, L, ext, beta = kinematics(d0x, d0y, L0, dux, duy)
-    phi_i, phi_j = theta_i - beta, theta_j - beta
+    phi_i, phi_j = wrap_angle(theta_i - beta), wrap_angle(theta_j - beta)
     N = k_axial * ext
     M_i = k_bend * (2.0 * phi_i + phi_j)
     M_j = k_bend * (phi_i + 2.0 * phi_j)
@@ -89,7 +96,7 @@ def bond_law(d0x, d0y, L0, dux, duy, theta_i, theta_j, k_axial, k_bend):
 def bond_energy_law(d0x, d0y, L0, dux, duy, theta_i, theta_j, k_axial, k_bend):
     """Bond energy U, elementwise over bonds."""
     _, _, _, ext, beta = kinematics(d0x, d0y, L0, dux, duy)
-    phi_i, phi_j = theta_i - beta, theta_j - beta
+    phi_i, phi_j = wrap_angle(theta_i - beta), wrap_angle(theta_j - beta)
     return 0.5 * k_axial * ext**2 + k_bend * (phi_i**2 + phi_i * phi_j + phi_j**2)
 
 

@@ -4,7 +4,8 @@
             sqrt(min J / max(4 E I/L0)) )   (DESIGN §2), Δt = c · Δt_c.
 Eq. 8 is only an estimate (for a triangular lattice at λ = 0.3 the true limit is
 ≈ 0.8 Δt_c), so a fraction is checked against the exact explicit limit 2/ω_max of the
-linearised lattice as well, and refused (with both numbers) if it exceeds it.
+linearised lattice as well, and refused (with both numbers) beyond 0.95 of it: at
+finite amplitude the lattice went unstable 2 % below 2/ω_max.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 from jaxdem.sample.base import Sample, bond_lengths, fingerprint
 
 DEFAULT_DT_FRACTION = 0.15
+LIMIT_MARGIN = 0.95  # finite-amplitude motion went unstable 2 % below 2/ω_max (docs/stability.md)
 
 
 class TimeStepError(ValueError):
@@ -61,8 +63,9 @@ def time_step(sample: Sample, young: float, radius_ratio: float, de_density: flo
     dtc = critical_dt(sample, young, radius_ratio, de_density)
     dt = fraction * dtc
     limit = stability_limit(sample, young, radius_ratio, de_density)
-    if dt >= limit:
+    if dt >= LIMIT_MARGIN * limit:
         raise TimeStepError(
             f"time step Δt = {dt:.4g} s ({fraction:g} Δt_c, Δt_c = {dtc:.4g} s) exceeds the "
-            f"stability limit 2/ω_max = {limit:.4g} s ({limit / dtc:.3g} Δt_c) of this sample")
+            f"stability limit: {LIMIT_MARGIN:g} × 2/ω_max = {LIMIT_MARGIN * limit:.4g} s "
+            f"({LIMIT_MARGIN * limit / dtc:.3g} Δt_c) for this sample")
     return dt, dtc

@@ -188,7 +188,8 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
                  dt_fraction: float = stability.DEFAULT_DT_FRACTION,
                  precision: str = "float64", record_every: int | None = None,
                  ramp_time: float | None = None, reduction: str = "table",
-                 stop_when_broken: bool = True, progress: bool = False) -> TensileResult:
+                 stop_when_broken: bool = True, energies: bool = True,
+                 progress: bool = False) -> TensileResult:
     """Dynamic uniaxial tension of `sample` along x.
 
     strain_rate: ε̇ = V_max/L_x [1/s]; protocol: static | linear | quasistatic; beam: beam
@@ -196,7 +197,8 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
     the sample's ρ_DE); max_strain: stop at this strain (default 5e-3, 3e-4 without
     breaking); max_steps / max_time [s]: further limits; dt_fraction: Δt/Δt_c;
     record_every: steps per history record (default: ≈ 2000 records); ramp_time: the
-    static protocol's rise time [s] (default t_eq).
+    static protocol's rise time [s] (default t_eq); energies: record the strain energy
+    (one extra bond pass per record; False records zeros).
     """
     wall0 = time.perf_counter()
     plan = prepare(sample, strain_rate=strain_rate, protocol=protocol, beam=beam,
@@ -212,7 +214,7 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
 
     units = Units.for_sample(sample.mean_radius, sample.de_density)
     cfg = integrate.Config(units=units, stride=stride, records=records, breaking=breaking,
-                           reduction=reduction, precision=precision)
+                           reduction=reduction, precision=precision, energies=energies)
     geo = make_geometry(sample, units, cfg.dtype)
     params = Params(beam=beam, de_density=rho_de, dt=dt, v_max=v_max, ramp_time=ramp_time)
     field_info = plan.field_info
@@ -250,7 +252,7 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
                   beam_strength=float(beam.strength), density=density, de_density=rho_de,
                   breaking=bool(breaking), max_strain=max_strain, max_steps=max_steps,
                   max_time=max_time, dt_fraction=float(dt_fraction), precision=precision,
-                  record_every=stride, ramp_time=ramp_time, reduction=reduction,
+                  record_every=stride, ramp_time=ramp_time, reduction=reduction, energies=energies,
                   v_max=v_max, n_particles=sample.n_particles, n_bonds=sample.n_bonds)
     return TensileResult(history=hist, scalars=scalars, config=config, state=traj.state,
                          units=units)

@@ -50,7 +50,7 @@ def test_rigid_motion_gives_no_force(key):
     Fj, Mi, Mj, N = beam.forces(d0, jnp.zeros(2), L0, 0.0, 0.0, EA, EI)
     assert float(jnp.abs(Fj).max()) == 0 and Mi == 0 and Mj == 0
     # rigid rotation by α of the chord and both DEs (large angle too)
-    for alpha in (1e-3, 0.7, 2.5):
+    for alpha in (1e-3, 0.7, 2.5, 3.5, -4.0, 7.0):  # past ±π: β wraps, φ must not jump
         R = jnp.array([[jnp.cos(alpha), -jnp.sin(alpha)], [jnp.sin(alpha), jnp.cos(alpha)]])
         du = R @ d0 - d0
         Fj, Mi, Mj, N = beam.forces(d0, du, L0, alpha, alpha, EA, EI)

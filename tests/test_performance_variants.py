@@ -38,12 +38,13 @@ def test_atan2_derivative_is_exact_at_zero_angle():
 
 
 def _reference_forces(d0, du, L0, ti, tj, EA, EI):
-    """The previous vmapped formulation (jnp.arctan2 of d0×d, d0·d) as an oracle."""
+    """The previous vmapped formulation (jnp.arctan2 of d0×d, d0·d) as an oracle, with
+    the end rotations wrapped to [−π, π] as in the law."""
     d = d0 + du
     L = jnp.linalg.norm(d)
     ext = (2.0 * jnp.dot(d0, du) + jnp.dot(du, du)) / (L + L0)
     b = jnp.arctan2(d0[0] * d[1] - d0[1] * d[0], jnp.dot(d0, d))
-    pi, pj = ti - b, tj - b
+    pi, pj = (jnp.mod(a + jnp.pi, 2 * jnp.pi) - jnp.pi for a in (ti - b, tj - b))
     N = EA / L0 * ext
     Mi, Mj = 2 * EI / L0 * (2 * pi + pj), 2 * EI / L0 * (pi + 2 * pj)
     e = d / L

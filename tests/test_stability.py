@@ -21,10 +21,12 @@ LATTICE = triangular_lattice(10, 9)
 def test_fraction_beyond_the_exact_limit_is_refused_by_name():
     lim = stability.stability_limit(LATTICE, 2865e9, 0.3, LATTICE.de_density)
     dtc = stability.critical_dt(LATTICE, 2865e9, 0.3, LATTICE.de_density)
-    with pytest.raises(stability.TimeStepError, match="Δt_c"):
-        stability.time_step(LATTICE, 2865e9, 0.3, LATTICE.de_density, 1.02 * lim / dtc)
-    dt, _ = stability.time_step(LATTICE, 2865e9, 0.3, LATTICE.de_density, 0.97 * lim / dtc)
-    assert dt < lim
+    # refused from 0.95 × 2/ω_max on: finite amplitude blows up ≈ 2 % below the limit
+    for f in (1.02, 0.96):
+        with pytest.raises(stability.TimeStepError, match="Δt_c"):
+            stability.time_step(LATTICE, 2865e9, 0.3, LATTICE.de_density, f * lim / dtc)
+    dt, _ = stability.time_step(LATTICE, 2865e9, 0.3, LATTICE.de_density, 0.94 * lim / dtc)
+    assert dt < stability.LIMIT_MARGIN * lim
 
 
 def _free(amp=0.01):
