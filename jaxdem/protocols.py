@@ -23,14 +23,13 @@ the displacement field per unit X_max displacement. `field_difference` compares 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
 
 import jax.numpy as jnp
 import numpy as np
 
 from jaxdem import integrate, stability, statics
-from jaxdem.sample.base import Sample
+from jaxdem.sample.base import Sample, fingerprint
 from jaxdem.state import BeamParams, Params, make_geometry, rest_state
 from jaxdem.units import Units
 
@@ -54,16 +53,12 @@ class VelocityField:
     diagnostics: dict
 
 
-def _key(sample: Sample, beam: BeamParams, de_density: float, *rest) -> str:
-    h = hashlib.sha256()
-    for a in (sample.position, sample.radius, sample.pairs):
-        h.update(np.ascontiguousarray(a).tobytes())
-    h.update(repr((float(beam.young), float(beam.poisson), float(beam.radius_ratio),
-                   float(de_density)) + tuple(rest)).encode())
-    return h.hexdigest()
+def _key(sample: Sample, beam: BeamParams, de_density: float, *rest) -> tuple:
+    return (fingerprint(sample), float(beam.young), float(beam.poisson),
+            float(beam.radius_ratio), float(de_density)) + tuple(rest)
 
 
-_CACHE: dict[str, VelocityField] = {}
+_CACHE: dict[tuple, VelocityField] = {}
 
 
 def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
