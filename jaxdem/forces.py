@@ -20,15 +20,6 @@ from jaxdem.state import Geometry
 REDUCTIONS = ("segment_sum", "table")
 
 
-def _stiffness(geo: Geometry, coef):
-    """Per-bond k_axial = EA/L0, k_bend = 2EI/L0 (precomputed in `Coef` when present)."""
-    ka = getattr(coef, "k_axial", None)
-    kb = getattr(coef, "k_bend", None)
-    if ka is None or kb is None:
-        ka, kb = coef.EA / geo.L0, 2.0 * coef.EI / geo.L0
-    return ka, kb
-
-
 def _chord_change(u, geo: Geometry):
     """du = u_j − u_i as two (M,) columns. u is gathered as one complex number per DE
     (u_x + i u_y): XLA's CPU gather costs per gathered element, so this halves it
@@ -52,7 +43,7 @@ def bond_columns(u, theta, intact, geo: Geometry, coef, breaking: bool):
     and N (unmasked while any bond is intact; zero once all are broken). F_i = −F_j;
     moments on the DEs are −M_i, −M_j."""
     dux, duy = _chord_change(u, geo)
-    ka, kb = _stiffness(geo, coef)
+    ka, kb = coef.k_axial, coef.k_bend  # EA/L0, 2EI/L0 per bond (integrate.coefficients)
     args = (geo.d0[:, 0], geo.d0[:, 1], geo.L0, dux, duy, theta[geo.i], theta[geo.j], ka, kb)
     # The law sits in a `lax.cond` because a conditional is a fusion boundary: without it
     # XLA CPU fuses the whole law into every consumer (each table gather / scatter),
@@ -124,7 +115,7 @@ def particle_forces(u, theta, intact, geo: Geometry, coef, breaking: bool,
 def strain_energy(u, theta, intact, geo: Geometry, coef):
     """Σ U over intact bonds (internal units)."""
     dux, duy = _chord_change(u, geo)
-    ka, kb = _stiffness(geo, coef)
+    ka, kb = coef.k_axial, coef.k_bend  # EA/L0, 2EI/L0 per bond (integrate.coefficients)
     U = beam.bond_energy_law(geo.d0[:, 0], geo.d0[:, 1], geo.L0, dux, duy,
                              theta[geo.i], theta[geo.j], ka, kb)
     return jnp.sum(jnp.where(intact, U, 0.0))
