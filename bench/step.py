@@ -107,10 +107,18 @@ def time_variant(sample, precision, reduction, breaking, steps, repeat, batch=1,
         exe = jax.jit(fn, donate_argnums=(0,)).lower(stb, pb).compile()
         args = (stb, pb)
     compile_s = time.perf_counter() - t0
+    if reduction == "native":
+        from jaxdem import native
+        native.kernel_stats(reset=True)
     wall, cpu = _time(exe, args, repeat)
+    kernel_us = float("nan")
+    if reduction == "native":  # mean time of one force pass (the rest of the step is XLA)
+        sec, calls = native.kernel_stats()
+        kernel_us = 1e6 * sec / max(calls, 1)
     per = steps * sample.n_bonds * batch
     return dict(us_step=1e6 * wall / steps, ns_bond_step=1e9 * wall / per,
-                cpu_ns=1e9 * cpu / per, cpu_util=cpu / wall, compile_s=compile_s)
+                cpu_ns=1e9 * cpu / per, cpu_util=cpu / wall, compile_s=compile_s,
+                kernel_us=kernel_us)
 
 
 def skips(repeat=3, parts=("stride", "field", "static", "early", "batch", "snapshots")):
@@ -225,7 +233,7 @@ def main(argv=None):
           f"{jax.device_count()} devices); XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
     print(f"{'sample':>10} {'DE':>7} {'bonds':>7} {'precision':9} {'reduction':12} {'brk':3} "
           f"{'batch':>5} {'unroll':>6} {'shard':>5} {'µs/step':>9} {'ns/bond-step':>12} {'cpu ns':>7} "
-          f"{'cpu_util':>8} {'compile s':>9}", flush=True)
+          f"{'cpu_util':>8} {'compile s':>9} {'kernel µs':>9}", flush=True)
     for kind in kinds:
         sample = load(kind)
         for prec, red, brk, batch, unroll, shard in itertools.product(
@@ -236,7 +244,8 @@ def main(argv=None):
                              shard == "on")
             print(f"{kind:>10} {sample.n_particles:7d} {sample.n_bonds:7d} {prec:9} {red:12} "
                   f"{brk:3} {batch:5d} {unroll:6d} {shard:>5} {r['us_step']:9.1f} {r['ns_bond_step']:12.2f} "
-                  f"{r['cpu_ns']:7.2f} {r['cpu_util']:8.2f} {r['compile_s']:9.2f}", flush=True)
+                  f"{r['cpu_ns']:7.2f} {r['cpu_util']:8.2f} {r['compile_s']:9.2f} {r['kernel_us']:9.1f}",
+                  flush=True)
     print("reproduce: python bench/step.py " + " ".join(sys.argv[1:] if argv is None else argv))
 
 

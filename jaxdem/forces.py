@@ -17,7 +17,16 @@ import jax.numpy as jnp
 from jaxdem import beam
 from jaxdem.state import Geometry
 
-REDUCTIONS = ("segment_sum", "table")
+REDUCTIONS = ("segment_sum", "table", "native")  # native: jaxdem.native (CPU kernel)
+
+
+def resolve_reduction(reduction: str) -> str:
+    """"auto" → "native" where the compiled CPU kernel is available (JAX on the CPU, a
+    C++ compiler), else "table"; any other name is returned as given."""
+    if reduction != "auto":
+        return reduction
+    from jaxdem import native
+    return "native" if native.available() else "table"
 
 
 def _chord_change(u, geo: Geometry):
@@ -107,6 +116,9 @@ def reduce_to_particles(loads, geo: Geometry, reduction: str):
 def particle_forces(u, theta, intact, geo: Geometry, coef, breaking: bool,
                     reduction: str = "segment_sum"):
     """Beam force (N, 2) and moment (N,) on every DE, and the updated intact mask."""
+    if reduction == "native":
+        from jaxdem import native
+        return native.particle_forces(u, theta, intact, geo, coef, breaking)
     columns, intact, _ = bond_columns(u, theta, intact, geo, coef, breaking)
     f, tau = reduce_columns(columns, geo, reduction)
     return f, tau, intact

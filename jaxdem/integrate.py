@@ -37,7 +37,8 @@ class Config:
 
     units: internal scales; stride: steps per history record; records: records per
     chunk; breaking: evaluate σ_eq and break bonds (False: no σ_eq work at all);
-    reduction: "segment_sum" or "table"; energies: record the strain energy (one extra
+    reduction: "segment_sum", "table", "native" (the compiled CPU step, `jaxdem.native`) or
+    "auto" (native where available, else table; resolved here); energies: record the strain energy (one extra
     bond pass per record); precision: "float64" or "float32"; unroll: scan unroll.
     """
 
@@ -51,6 +52,8 @@ class Config:
     unroll: int = 1
 
     def __post_init__(self):
+        if self.reduction == "auto":
+            object.__setattr__(self, "reduction", forces.resolve_reduction("auto"))
         if self.precision not in DTYPES:
             raise ValueError(f"unknown precision {self.precision!r}; choose float64 or float32")
         if self.reduction not in forces.REDUCTIONS:
@@ -104,7 +107,12 @@ def step(state: State, geo: Geometry, coef: Coef, cfg: Config,
     """One velocity-Verlet step with the X_min/X_max boundary conditions.
 
     particle_forces(u, theta, intact, geo, coef, breaking, reduction) -> (f, tau, intact):
-    the force evaluation (`jaxdem.sharded` passes one that sums over bond shards)."""
+    the force evaluation (`jaxdem.sharded` passes one that sums over bond shards).
+    reduction="native" with the default force evaluation runs the whole step as one
+    compiled kernel call (`jaxdem.native.step`, same arithmetic)."""
+    if cfg.reduction == "native" and particle_forces is forces.particle_forces:
+        from jaxdem import native
+        return native.step(state, geo, coef, cfg.breaking)
     dt = coef.dt
     v_half = state.v + 0.5 * dt * state.f * coef.inv_m[:, None]  # half kick
     w_half = state.omega + 0.5 * dt * state.tau * coef.inv_J

@@ -92,7 +92,7 @@ def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
     stride = max(1, int(transit / dt / 16))
     units = Units.for_sample(sample.mean_radius, sample.de_density)
     cfg = integrate.Config(units=units, stride=stride, records=1, breaking=False,
-                           energies=False, precision=precision)
+                           energies=False, precision=precision, reduction="auto")
     geo = make_geometry(sample, units, cfg.dtype)
     params = Params(beam=beam, de_density=de_density, dt=dt, v_max=v_max0, ramp_time=ramp)
     state = integrate.initial_state(rest_state(geo, cfg.dtype), geo, params, cfg)

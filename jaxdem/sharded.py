@@ -124,8 +124,11 @@ def compiled_chunk(state, geo, params, n_bonds0, cfg, devices=None):
     sspec = _specs(state, ("intact",))
     gspec = _specs(geo, _BOND_FIELDS)
     pspec = jax.tree_util.tree_map(lambda _: P(), params)
+    # an FFI call's outputs carry no varying-axis type, so the native kernel needs the
+    # shard_map type check off (the psum and specs are the same)
     fn = jax.shard_map(lambda s, g, p, n: _chunk(s, g, p, n, cfg), mesh=msh,
-                       in_specs=(sspec, gspec, pspec, P()), out_specs=(sspec, P()))
+                       in_specs=(sspec, gspec, pspec, P()), out_specs=(sspec, P()),
+                       check_vma=cfg.reduction != "native")
     exe = jax.jit(fn, donate_argnums=(0,)).lower(state, geo, params, n_bonds0).compile()
     _COMPILED[key] = exe
     return exe, time.perf_counter() - t0

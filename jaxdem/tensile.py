@@ -187,7 +187,7 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
                  max_steps: int | None = None, max_time: float | None = None,
                  dt_fraction: float = stability.DEFAULT_DT_FRACTION,
                  precision: str = "float64", record_every: int | None = None,
-                 ramp_time: float | None = None, reduction: str = "table",
+                 ramp_time: float | None = None, reduction: str = "auto",
                  stop_when_broken: bool = True, energies: bool = True,
                  progress: bool = False) -> TensileResult:
     """Dynamic uniaxial tension of `sample` along x.
@@ -198,7 +198,8 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
     breaking); max_steps / max_time [s]: further limits; dt_fraction: Δt/Δt_c;
     record_every: steps per history record (default: ≈ 2000 records); ramp_time: the
     static protocol's rise time [s] (default t_eq); energies: record the strain energy
-    (one extra bond pass per record; False records zeros).
+    (one extra bond pass per record; False records zeros); reduction: the force pass
+    (`integrate.Config`; "auto": the compiled CPU kernel where available, else "table").
     """
     wall0 = time.perf_counter()
     plan = prepare(sample, strain_rate=strain_rate, protocol=protocol, beam=beam,
@@ -252,7 +253,7 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
                   beam_strength=float(beam.strength), density=density, de_density=rho_de,
                   breaking=bool(breaking), max_strain=max_strain, max_steps=max_steps,
                   max_time=max_time, dt_fraction=float(dt_fraction), precision=precision,
-                  record_every=stride, ramp_time=ramp_time, reduction=reduction, energies=energies,
+                  record_every=stride, ramp_time=ramp_time, reduction=cfg.reduction, energies=energies,
                   v_max=v_max, n_particles=sample.n_particles, n_bonds=sample.n_bonds)
     return TensileResult(history=hist, scalars=scalars, config=config, state=traj.state,
                          units=units)

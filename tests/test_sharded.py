@@ -23,7 +23,8 @@ SCRIPT = textwrap.dedent("""
     p = Params(beam=BeamParams(strength=1.5e9), de_density=s.de_density, dt=dt,
                v_max=5e7 * s.extent()[0], ramp_time=2e-11)
     cp = lambda t: jax.tree_util.tree_map(jnp.array, t)
-    for red in ("table", "segment_sum"):
+    from jaxdem import native
+    for red in ("table", "segment_sum") + (("native",) if native.available() else ()):
         cfg = integrate.Config(units=units, stride=20, records=10, breaking=True, reduction=red)
         st = integrate.initial_state(rest_state(geo), geo, p, cfg)
         a = integrate.simulate(cp(st), geo, p, cfg, 600)

@@ -1,0 +1,240 @@
+"""The velocity-Verlet step as a compiled CPU kernel (XLA FFI custom call): `reduction="native"`.
+
+`step` does what `jaxdem.integrate.step` does (drift, beam forces with masked breaking,
+kick, the X_min / X_max conditions) in one call; `particle_forces` is the force pass
+alone, as `jaxdem.forces.particle_forces`. Both give the JAX path's numbers to round-off
+(tests/test_native.py) at ≈ 2.5–3× its speed on CPU (docs/performance.md §1): each bond's
+intermediates stay in registers, the law loop is vectorised, and every phase is split
+over the cores by a small spinning thread pool (beam_kernel.cc). Results do not depend
+on the number of threads. Derivatives (jvp, grad) use the JAX law (`custom_jvp`); under
+`vmap` the members run one after another. CPU only: on GPU use "table" or "segment_sum".
+
+The kernel is compiled at first use by the C++ compiler (`$CXX`, else g++) against the
+XLA FFI headers that ship with jaxlib, into a cache keyed on the source, flags, jaxlib,
+compiler and CPU (`$JAXDEM_CACHE`, else ~/.cache/jaxdem); `available()` says whether that
+worked, `build_error()` why not. `$JAXDEM_NATIVE_THREADS` (default: all cores) and
+`$JAXDEM_NATIVE_SPIN_US` (default 1000) tune the pool.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+SOURCE = Path(__file__).with_name("beam_kernel.cc")
+FLAGS = ("-O3", "-march=native", "-std=c++17", "-shared", "-fPIC", "-fno-math-errno",
+         "-ffp-contract=fast")
+_TARGETS = {jnp.dtype("float64"): "jaxdem_beam_forces_f64",
+            jnp.dtype("float32"): "jaxdem_beam_forces_f32"}
+_STEP_TARGETS = {jnp.dtype("float64"): "jaxdem_verlet_step_f64",
+                 jnp.dtype("float32"): "jaxdem_verlet_step_f32"}
+_STATE: dict = {}
+
+
+class NativeUnavailable(RuntimeError):
+    """The compiled kernel could not be built or loaded here."""
+
+
+def _cache_dir() -> Path:
+    if os.environ.get("JAXDEM_CACHE"):
+        return Path(os.environ["JAXDEM_CACHE"])
+    home = Path.home() / ".cache" / "jaxdem"
+    try:
+        home.mkdir(parents=True, exist_ok=True)
+        return home
+    except OSError:  # read-only home: a per-user temporary folder
+        return Path(tempfile.gettempdir()) / f"jaxdem-{os.getuid()}"
+
+
+def _cpu_tag() -> bytes:
+    """What -march=native depends on: a library built for one CPU may not run on another
+    that shares the cache."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith(("flags", "Features")):
+                return line.encode()
+    except OSError:
+        pass
+    return platform.processor().encode() + platform.machine().encode()
+
+
+def _compile() -> Path:
+    import jaxlib
+
+    cxx = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++")
+    if not cxx:
+        raise NativeUnavailable("no C++ compiler found (set $CXX or install g++)")
+    key = hashlib.sha256(b"\0".join([SOURCE.read_bytes(), " ".join(FLAGS).encode(),
+                                      jaxlib.__version__.encode(), cxx.encode(),
+                                      _cpu_tag()])).hexdigest()[:16]
+    lib = _cache_dir() / f"beam_kernel-{key}.so"
+    if lib.exists():
+        return lib
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=lib.parent)  # atomic: build, then rename
+    os.close(fd)
+    cmd = [cxx, *FLAGS, "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp]
+    try:
+        try:
+            out = subprocess.run(cmd, capture_output=True, text=True)
+        except OSError as e:
+            raise NativeUnavailable(f"cannot run the C++ compiler {cxx!r}: {e}") from e
+        if out.returncode != 0:
+            errors = [ln for ln in out.stderr.splitlines() if "error" in ln] or [out.stderr[-2000:]]
+            raise NativeUnavailable("compiling the beam kernel failed (" + " ".join(cmd)
+                                    + "):\n" + "\n".join(errors[:20]))
+        os.replace(tmp, lib)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return lib
+
+
+def _load() -> None:
+    if "lib" in _STATE or "error" in _STATE:
+        return
+    try:
+        lib = ctypes.cdll.LoadLibrary(str(_compile()))
+        for name in (*_TARGETS.values(), *_STEP_TARGETS.values()):
+            jax.ffi.register_ffi_target(name, jax.ffi.pycapsule(getattr(lib, name)),
+                                        platform="cpu")
+        _STATE["lib"] = lib
+    except (NativeUnavailable, OSError) as e:
+        _STATE["error"] = str(e)
+
+
+def available() -> bool:
+    """True when the kernel is built (or builds now) and JAX runs on the CPU."""
+    _load()
+    return "lib" in _STATE and jax.default_backend() == "cpu"
+
+
+def build_error() -> str | None:
+    _load()
+    if "error" in _STATE:
+        return _STATE["error"]
+    if jax.default_backend() != "cpu":
+        return f"the native kernel is CPU only (default backend: {jax.default_backend()})"
+    return None
+
+
+def _require():
+    if not available():
+        raise NativeUnavailable(f'reduction="native" is not available: {build_error()}')
+
+
+def _law_scalars(coef, dtype):
+    return [jnp.asarray(x, dtype) for x in (1.0 / coef.A, coef.rb / coef.I, coef.strength)]
+
+
+def _call(u, theta, intact, geo, coef, breaking: bool):
+    dt = u.dtype
+    scalars = jnp.stack(_law_scalars(coef, dt))
+    n, m = theta.shape[0], geo.L0.shape[0]
+    out = (jax.ShapeDtypeStruct((n, 2), dt), jax.ShapeDtypeStruct((n,), dt),
+           jax.ShapeDtypeStruct((m,), jnp.bool_), jax.ShapeDtypeStruct((2 * m + 1, 3), dt))
+    call = jax.ffi.ffi_call(_TARGETS[jnp.dtype(dt)], out, vmap_method="sequential")
+    f, tau, new_intact, _ = call(u, theta, intact, geo.i, geo.j, geo.d0.astype(dt),
+                                 geo.L0.astype(dt), coef.k_axial.astype(dt),
+                                 coef.k_bend.astype(dt), geo.table, scalars,
+                                 breaking=bool(breaking))
+    return f, tau, new_intact
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(5,))
+def _forces(u, theta, intact, geo, coef, breaking):
+    return _call(u, theta, intact, geo, coef, breaking)
+
+
+@_forces.defjvp
+def _forces_jvp(breaking, primals, tangents):
+    from jaxdem import forces
+
+    law = lambda *a: forces.particle_forces(*a, breaking, "table")  # noqa: E731
+    _, t_out = jax.jvp(law, primals, tangents)
+    return _forces(*primals, breaking), t_out
+
+
+def _check_dtype(dtype):
+    _require()
+    if dtype not in _TARGETS:
+        raise TypeError(f"the native kernel takes float64 or float32, not {dtype}")
+
+
+def particle_forces(u, theta, intact, geo, coef, breaking: bool, reduction: str = "native"):
+    """Beam force (N, 2) and moment (N,) on every DE, and the updated intact mask."""
+    _check_dtype(u.dtype)
+    return _forces(u, theta, intact, geo, coef, breaking)
+
+
+def _step_call(state, geo, coef, breaking: bool):
+    from jaxdem import loading
+    from jaxdem.state import State
+
+    dt, dtype = coef.dt, state.u.dtype
+    t = (state.step + 1).astype(dt.dtype) * dt  # as integrate.step
+    U, V = loading.boundary_motion(t, coef.v_max, coef.ramp_time)
+    scalars = jnp.stack(_law_scalars(coef, dtype) + [jnp.asarray(x, dtype) for x in (dt, U, V)])
+    n, m = state.theta.shape[0], geo.L0.shape[0]
+    vec, col = jax.ShapeDtypeStruct((n, 2), dtype), jax.ShapeDtypeStruct((n,), dtype)
+    out = (vec, col, vec, col, vec, col, jax.ShapeDtypeStruct((m,), jnp.bool_),
+           jax.ShapeDtypeStruct((2 * m + 1, 3), dtype))
+    call = jax.ffi.ffi_call(_STEP_TARGETS[jnp.dtype(dtype)], out, vmap_method="sequential")
+    c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
+    u, theta, v, omega, f, tau, intact, _ = call(
+        state.u, state.theta, state.v, state.omega, state.f, state.tau, state.intact,
+        geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_bend), geo.table,
+        c(coef.inv_m), c(coef.inv_J), geo.fix_x, geo.xmax, scalars, breaking=bool(breaking))
+    return State(u=u, theta=theta, v=v, omega=omega, f=f, tau=tau, intact=intact,
+                 step=state.step + 1)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
+def _step(state, geo, coef, breaking):
+    return _step_call(state, geo, coef, breaking)
+
+
+@_step.defjvp
+def _step_jvp(breaking, primals, tangents):
+    from jaxdem import forces, integrate
+
+    def law(state, geo, coef):  # the same step in JAX (table reduction)
+        pf = lambda *a: forces.particle_forces(*a[:6], "table")  # noqa: E731
+        cfg = _JvpConfig(breaking)
+        return integrate.step(state, geo, coef, cfg, particle_forces=pf)
+
+    _, t_out = jax.jvp(law, primals, tangents)
+    return _step(*primals, breaking), t_out
+
+
+class _JvpConfig:  # the two fields integrate.step reads
+    def __init__(self, breaking):
+        self.breaking, self.reduction = breaking, "table"
+
+
+def step(state, geo, coef, breaking: bool):
+    """One velocity-Verlet step, as `jaxdem.integrate.step` (X_min / X_max conditions
+    included), in one kernel call: drift, forces, kick."""
+    _check_dtype(state.u.dtype)
+    return _step(state, geo, coef, breaking)
+
+
+
+def kernel_stats(reset: bool = False) -> tuple[float, int]:
+    """(seconds inside the force pass, number of passes) since the last reset: how much
+    of a step the kernel takes (bench/step.py)."""
+    _require()
+    fn = _STATE["lib"].jaxdem_kernel_stats
+    sec, calls = ctypes.c_double(), ctypes.c_int64()
+    fn(ctypes.byref(sec), ctypes.byref(calls), ctypes.c_int(int(reset)))
+    return sec.value, calls.value

@@ -1,0 +1,197 @@
+"""The compiled CPU step (`reduction="native"`, jaxdem/native) gives the JAX path's numbers.
+
+The kernel repeats the JAX arithmetic (same polynomial atan2, same masks) except for
+floating-point contraction and one shared reciprocal (1/L and 1/(L+L0)), so results agree
+to round-off: forces to 1e-13 of their scale, trajectories with breaking to 1e-10, the
+same broken bonds. Gradients go through the JAX law (custom_jvp) and must equal the
+table path's. Results must not depend on the number of kernel threads.
+"""
+
+import dataclasses
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxdem import forces, integrate, io, native, stability
+from jaxdem.defaults import sample_path
+from jaxdem.sample import triangular_lattice
+from jaxdem.state import BeamParams, Params, make_geometry, rest_state
+from jaxdem.tensile import tensile_test
+from jaxdem.units import Units
+
+pytestmark = pytest.mark.skipif(not native.available(),
+                                reason=f"native kernel unavailable: {native.build_error()}")
+
+
+def _lattice_run(strength=1.5e9, nx=21, ny=17, precision="float64"):
+    s = triangular_lattice(nx, ny)
+    units = Units.for_sample(s.mean_radius, s.de_density)
+    dtype = integrate.DTYPES[precision]
+    geo = make_geometry(s, units, dtype)
+    dt, _ = stability.time_step(s, 2865e9, 0.3, s.de_density)
+    p = Params(beam=BeamParams(strength=strength), de_density=s.de_density, dt=dt,
+               v_max=5e7 * s.extent()[0], ramp_time=2e-11)
+    return s, units, geo, p
+
+
+def _perturbed(geo, scale=2e-3, seed=0):
+    k = jax.random.split(jax.random.PRNGKey(seed), 2)
+    st = rest_state(geo, geo.d0.dtype)
+    return dataclasses.replace(
+        st, u=(scale * jax.random.normal(k[0], st.u.shape)).astype(st.u.dtype),
+        theta=(scale * jax.random.normal(k[1], st.theta.shape)).astype(st.u.dtype))
+
+
+@pytest.mark.parametrize("precision,tol", [("float64", 1e-13), ("float32", 2e-6)])
+def test_force_pass_matches_the_jax_law_and_breaks_the_same_bonds(precision, tol):
+    s, units, geo, p = _lattice_run(precision=precision)
+    dtype = integrate.DTYPES[precision]
+    st = _perturbed(geo)
+    coef = integrate.coefficients(p, geo, units, dtype)
+    # strength at the 70 % quantile of σ_eq: about 30 % of the bonds break
+    (_, _, Mi, Mj), _, N = forces.bond_columns(st.u, st.theta, st.intact, geo, coef, False)
+    sigma = N / coef.A + jnp.maximum(jnp.abs(Mi), jnp.abs(Mj)) * coef.rb / coef.I
+    coef = dataclasses.replace(coef, strength=jnp.asarray(np.quantile(np.asarray(sigma), 0.7), dtype))
+    f_ref, t_ref, i_ref = forces.particle_forces(st.u, st.theta, st.intact, geo, coef, True, "table")
+    f, t, i = forces.particle_forces(st.u, st.theta, st.intact, geo, coef, True, "native")
+    assert 0.05 < 1 - float(np.mean(i_ref)) < 0.6  # the mask is exercised
+    np.testing.assert_array_equal(np.asarray(i), np.asarray(i_ref))
+    scale = float(jnp.abs(f_ref).max())
+    np.testing.assert_allclose(f, f_ref, rtol=0, atol=tol * scale)
+    np.testing.assert_allclose(t, t_ref, rtol=0, atol=tol * float(jnp.abs(t_ref).max()))
+    assert f.dtype == dtype and i.dtype == jnp.bool_
+
+
+def test_step_matches_the_jax_step_through_fracture():
+    s, units, geo, p = _lattice_run()
+    out = {}
+    for red in ("table", "native"):
+        cfg = integrate.Config(units=units, stride=20, records=10, breaking=True, reduction=red)
+        st = integrate.initial_state(rest_state(geo), geo, p, cfg)
+        out[red] = integrate.simulate(st, geo, p, cfg, 600)
+    a, b = out["table"], out["native"]
+    assert a.history["broken_ratio"][-1] > 0.01  # it breaks
+    np.testing.assert_array_equal(np.asarray(b.state.intact), np.asarray(a.state.intact))
+    for k in ("u", "theta", "v", "omega", "f", "tau"):
+        x = np.asarray(getattr(a.state, k))
+        np.testing.assert_allclose(getattr(b.state, k), x, rtol=0, atol=1e-10 * np.abs(x).max(),
+                                   err_msg=k)
+    for k, v in a.history.items():
+        np.testing.assert_allclose(b.history[k], v, rtol=1e-10, atol=1e-12 * float(np.abs(v).max()),
+                                   err_msg=k)
+
+
+def test_tensile_test_on_the_porous_sample_is_the_same_run():
+    s = io.read_sample(sample_path("porous"))
+    a = tensile_test(s, strain_rate=1e8, protocol="quasistatic", reduction="table")
+    b = tensile_test(s, strain_rate=1e8, protocol="quasistatic", reduction="native")
+    assert b.config["reduction"] == "native" and a.config["reduction"] == "table"
+    assert b.scalars["n_steps"] == a.scalars["n_steps"]
+    assert b.scalars["uts"] == pytest.approx(a.scalars["uts"], rel=1e-10)
+    assert b.scalars["broken_ratio"] == a.scalars["broken_ratio"] > 0.1
+    np.testing.assert_allclose(b.history["stress"], a.history["stress"], rtol=0,
+                               atol=1e-10 * np.abs(a.history["stress"]).max())
+
+
+def test_auto_picks_the_kernel_here():
+    s, units, *_ = _lattice_run()
+    assert integrate.Config(units=units, reduction="auto").reduction == "native"
+    assert forces.resolve_reduction("segment_sum") == "segment_sum"
+
+
+def _loss_fn(red, n_steps=60):
+    s, units, geo, p = _lattice_run(strength=1e12)  # no breaking: a smooth function
+    cfg = integrate.Config(units=units, stride=n_steps, records=1, breaking=False,
+                           energies=False, reduction=red)
+    st0 = integrate.initial_state(rest_state(geo), geo, p, cfg)
+
+    def loss(young):
+        params = dataclasses.replace(p, beam=BeamParams(young=young, strength=1e12))
+        coef = integrate.coefficients(params, geo, units, jnp.float64)
+        s, _ = jax.lax.scan(lambda s, _: (integrate.step(s, geo, coef, cfg), None), st0, None,
+                            length=n_steps)
+        return jnp.sum(jnp.where(geo.xmax, s.f[:, 0], 0.0))
+    return loss
+
+
+def test_gradients_go_through_the_jax_law():
+    y = 2865e9
+    ref = jax.grad(_loss_fn("table"))(y)
+    assert abs(float(ref)) > 0
+    g = jax.grad(_loss_fn("native"))(y)  # reverse mode through custom_jvp
+    _, t = jax.jvp(_loss_fn("native"), (y,), (1.0,))  # forward mode
+    assert float(g) == pytest.approx(float(ref), rel=1e-9)
+    assert float(t) == pytest.approx(float(ref), rel=1e-9)
+    h = 1e-4 * y  # and both match a central difference of the native forward run
+    fd = (_loss_fn("native")(y + h) - _loss_fn("native")(y - h)) / (2 * h)
+    assert float(g) == pytest.approx(float(fd), rel=1e-5)
+
+
+def test_vmap_runs_members_one_after_another_with_their_own_numbers():
+    s, units, geo, p = _lattice_run()
+    cfg = integrate.Config(units=units, stride=10, records=3, breaking=True, reduction="native")
+    coefs = [integrate.coefficients(dataclasses.replace(p, beam=BeamParams(young=y, strength=1.5e9)),
+                                    geo, units, jnp.float64) for y in (2865e9, 3000e9)]
+    st = integrate.initial_state(_perturbed(geo, 1e-3), geo, p, cfg)
+    one = [integrate.step(st, geo, c, cfg) for c in coefs]
+    batched = jax.vmap(lambda c: integrate.step(st, geo, c, cfg))(
+        jax.tree_util.tree_map(lambda *x: jnp.stack(x), *coefs))
+    for k, r in enumerate(one):
+        np.testing.assert_array_equal(np.asarray(batched.u[k]), np.asarray(r.u))
+        np.testing.assert_array_equal(np.asarray(batched.f[k]), np.asarray(r.f))
+
+
+THREADS = textwrap.dedent("""
+    import sys, numpy as np
+    from jaxdem import io
+    from jaxdem.defaults import sample_path
+    from jaxdem.tensile import tensile_test
+    s = io.read_sample(sample_path("porous"))
+    r = tensile_test(s, strain_rate=1e8, protocol="quasistatic", reduction="native",
+                     max_strain=1e-3)
+    np.save(sys.argv[1], np.concatenate([r.history["stress"], np.asarray(r.state.u).ravel()]))
+""")
+
+
+def test_results_do_not_depend_on_the_number_of_threads(tmp_path):
+    out = {}
+    for n in (1, 3):
+        env = dict(os.environ, JAXDEM_NATIVE_THREADS=str(n))
+        f = tmp_path / f"t{n}.npy"
+        r = subprocess.run([sys.executable, "-c", THREADS, str(f)], env=env,
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+        out[n] = np.load(f)
+    np.testing.assert_array_equal(out[1], out[3])  # chunks change the schedule, not the sums
+
+
+UNAVAILABLE = textwrap.dedent("""
+    import jaxdem
+    from jaxdem import forces, native
+    assert not native.available()
+    msg = native.build_error()
+    assert "/nonexistent/g++" in msg, msg
+    assert forces.resolve_reduction("auto") == "table"
+    import jax.numpy as jnp
+    try:
+        native.particle_forces(jnp.zeros((1, 2)), None, None, None, None, True)
+    except native.NativeUnavailable as e:
+        assert "not available" in str(e) and "/nonexistent/g++" in str(e), e
+    else:
+        raise AssertionError("no error")
+    print("OK")
+""")
+
+
+def test_without_a_compiler_auto_falls_back_and_native_says_why(tmp_path):
+    env = dict(os.environ, CXX="/nonexistent/g++", JAXDEM_CACHE=str(tmp_path))
+    r = subprocess.run([sys.executable, "-c", UNAVAILABLE], env=env, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0 and "OK" in r.stdout, r.stderr[-2000:]
+    assert not list(tmp_path.glob("*.so"))  # nothing half-built left behind
