@@ -6,7 +6,11 @@
     python bench/time_vs_error.py --rates 1e5 --fractions 0.05 0.15 0.35 --float32 0.15 \
         --strides --radii --out docs/figures/time_vs_error_1e5
     python bench/time_vs_error.py --sample study --rates 1e7 1e8 --fractions 0.05 0.15 0.35 \
-        --float32 0.15 --strides 4 --out docs/figures/time_vs_error_study
+        --float32 0.15 --strides 4 --radii --out docs/figures/time_vs_error_study
+    python bench/time_vs_error.py --sample study --rates 1e5 --fractions 0.05 0.15 0.25 0.35 \
+        --float32 0.15 0.35 --strides --radii --out docs/figures/time_vs_error_study_1e5
+    python bench/time_vs_error.py --sample study --rates 1e7 1e8 --fractions 0.05 0.15 \
+        --float32 --strides --radii 2.75e-9 2.2e-9 --out docs/figures/time_vs_error_study_res
 
 For each strain rate, one factor at a time is varied about the defaults (Δt = 0.15 Δt_c,
 float64, the automatic record stride, the sample as given): Δt fraction 0.05–0.5,
@@ -39,10 +43,10 @@ FRACTIONS = (0.05, 0.1, 0.15, 0.25, 0.35, 0.5)
 POPULATIONS = ((0.03e-6, 0.055), (0.0175e-6, 0.10))  # scripts/make_default_samples.py
 
 
-def porous_at(mean_radius: float, length: float = 0.3e-6, seed: int = 0):
+def porous_at(mean_radius: float, length: float = 0.3e-6, seed: int = 0, populations=POPULATIONS):
     from jaxdem.sample.dense import dense
     from jaxdem.sample.pores import carve_pores
-    return carve_pores(dense(length, mean_radius, seed=seed), POPULATIONS, seed=seed)
+    return carve_pores(dense(length, mean_radius, seed=seed), populations, seed=seed)
 
 
 def run(sample, rate, fraction=0.15, precision="float64", stride_mult=1, base_stride=None):
@@ -85,8 +89,8 @@ def main(argv=None):
     ap.add_argument("--rates", nargs="+", type=float, default=[1e5, 1e7, 1e8])
     ap.add_argument("--fractions", nargs="+", type=float, default=list(FRACTIONS))
     ap.add_argument("--radii", nargs="*", type=float, default=[2.75e-9, 2.2e-9],
-                    help="finer r̄ [m] for the resolution family (embedded sample only; pores "
-                         "must stay ≥ 5 DE diameters wide, so coarser r̄ cannot keep them)")
+                    help="finer r̄ [m] for the resolution family (embedded and study samples; "
+                         "pores must stay ≥ 5 DE diameters wide, so coarser r̄ cannot keep them)")
     ap.add_argument("--resolution-rates", nargs="+", type=float, default=[1e7, 1e8])
     ap.add_argument("--float32", nargs="*", type=float, default=[0.05, 0.15, 0.35],
                     help="Δt fractions of the float32 family")
@@ -105,15 +109,14 @@ def main(argv=None):
         return
     if a.sample == "porous":
         sample = io.read_sample(sample_path("porous"))
-    elif a.sample == "study":
-        from jaxdem.sample.dense import dense
-        from jaxdem.sample.pores import carve_pores
-        sample = carve_pores(dense(1e-6, 3.3e-9, seed=0), seed=0)
-        a.radii = []
+        coarse = {r: porous_at(r) for r in a.radii}
+    elif a.sample == "study":  # 1 µm box, the study's pore populations, at r̄ 3.3 nm and finer
+        from jaxdem.sample.pores import STUDY_POPULATIONS
+        sample = porous_at(3.3e-9, length=1e-6, populations=STUDY_POPULATIONS)
+        coarse = {r: porous_at(r, length=1e-6, populations=STUDY_POPULATIONS) for r in a.radii}
     else:
         sample = io.read_sample(a.sample)
-        a.radii = []
-    coarse = {r: porous_at(r) for r in a.radii}
+        coarse = {}
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     rows = []

@@ -189,7 +189,11 @@ def _step_call(state, geo, coef, breaking: bool):
     vec, col = jax.ShapeDtypeStruct((n, 2), dtype), jax.ShapeDtypeStruct((n,), dtype)
     out = (vec, col, vec, col, vec, col, jax.ShapeDtypeStruct((m,), jnp.bool_),
            jax.ShapeDtypeStruct((2 * m + 1, 3), dtype))
-    call = jax.ffi.ffi_call(_STEP_TARGETS[jnp.dtype(dtype)], out, vmap_method="sequential")
+    # state in place: without the aliases XLA copied the seven new state arrays back into
+    # the scan carry every step (≈ 100 µs a step on 26 k DEs). Safe: every phase writes
+    # only entries it has read (drift: its DE; bonds: their mask; reduce: f, τ of its DE).
+    call = jax.ffi.ffi_call(_STEP_TARGETS[jnp.dtype(dtype)], out, vmap_method="sequential",
+                            input_output_aliases={k: k for k in range(7)})
     c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
     u, theta, v, omega, f, tau, intact, _ = call(
         state.u, state.theta, state.v, state.omega, state.f, state.tau, state.intact,
