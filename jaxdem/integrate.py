@@ -112,7 +112,7 @@ def step(state: State, geo: Geometry, coef: Coef, cfg: Config,
     compiled kernel call (`jaxdem.native.step`, same arithmetic)."""
     if cfg.reduction == "native" and particle_forces is forces.particle_forces:
         from jaxdem import native
-        return native.step(state, geo, coef, cfg.breaking)
+        return native.step(state, geo, coef, cfg)
     dt = coef.dt
     v_half = state.v + 0.5 * dt * state.f * coef.inv_m[:, None]  # half kick
     w_half = state.omega + 0.5 * dt * state.tau * coef.inv_J

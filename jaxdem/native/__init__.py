@@ -19,6 +19,7 @@ worked, `build_error()` why not. `$JAXDEM_NATIVE_THREADS` (default: all cores) a
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import functools
 import hashlib
 import os
@@ -172,12 +173,13 @@ def _check_dtype(dtype):
 
 
 def particle_forces(u, theta, intact, geo, coef, breaking: bool, reduction: str = "native"):
-    """Beam force (N, 2) and moment (N,) on every DE, and the updated intact mask."""
+    """Beam force (N, 2) and moment (N,) on every DE, and the updated intact mask
+    (`forces.particle_forces`'s signature; `reduction` is ignored)."""
     _check_dtype(u.dtype)
     return _forces(u, theta, intact, geo, coef, breaking)
 
 
-def _step_call(state, geo, coef, breaking: bool):
+def _step_call(state, geo, coef, cfg):
     from jaxdem import loading
     from jaxdem.state import State
 
@@ -198,40 +200,30 @@ def _step_call(state, geo, coef, breaking: bool):
     u, theta, v, omega, f, tau, intact, _ = call(
         state.u, state.theta, state.v, state.omega, state.f, state.tau, state.intact,
         geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_bend), geo.table,
-        c(coef.inv_m), c(coef.inv_J), geo.fix_x, geo.xmax, scalars, breaking=bool(breaking))
+        c(coef.inv_m), c(coef.inv_J), geo.fix_x, geo.xmax, scalars, breaking=bool(cfg.breaking))
     return State(u=u, theta=theta, v=v, omega=omega, f=f, tau=tau, intact=intact,
                  step=state.step + 1)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
-def _step(state, geo, coef, breaking):
-    return _step_call(state, geo, coef, breaking)
+def _step(state, geo, coef, cfg):
+    return _step_call(state, geo, coef, cfg)
 
 
 @_step.defjvp
-def _step_jvp(breaking, primals, tangents):
-    from jaxdem import forces, integrate
+def _step_jvp(cfg, primals, tangents):
+    from jaxdem import integrate
 
-    def law(state, geo, coef):  # the same step in JAX (table reduction)
-        pf = lambda *a: forces.particle_forces(*a[:6], "table")  # noqa: E731
-        cfg = _JvpConfig(breaking)
-        return integrate.step(state, geo, coef, cfg, particle_forces=pf)
-
-    _, t_out = jax.jvp(law, primals, tangents)
-    return _step(*primals, breaking), t_out
+    jax_step = lambda s, g, c: integrate.step(s, g, c, dataclasses.replace(cfg, reduction="table"))  # noqa: E731
+    _, t_out = jax.jvp(jax_step, primals, tangents)
+    return _step(*primals, cfg), t_out
 
 
-class _JvpConfig:  # the two fields integrate.step reads
-    def __init__(self, breaking):
-        self.breaking, self.reduction = breaking, "table"
-
-
-def step(state, geo, coef, breaking: bool):
-    """One velocity-Verlet step, as `jaxdem.integrate.step` (X_min / X_max conditions
-    included), in one kernel call: drift, forces, kick."""
+def step(state, geo, coef, cfg):
+    """One velocity-Verlet step, as `jaxdem.integrate.step` with `cfg` (X_min / X_max
+    conditions included), in one kernel call: drift, forces, kick."""
     _check_dtype(state.u.dtype)
-    return _step(state, geo, coef, breaking)
-
+    return _step(state, geo, coef, cfg)
 
 
 def kernel_stats(reset: bool = False) -> tuple[float, int]:

@@ -1,20 +1,24 @@
-// Beam forces of all bonds, masked breaking and the reduction onto the DEs, as one XLA
-// FFI custom call for the CPU: the same arithmetic as jaxdem.beam.bond_law and
-// jaxdem.forces.bond_columns / reduce_columns("table"), in one pass over the bonds that
-// keeps each bond's intermediates in registers (XLA CPU materialises them between its
-// fusions), then one pass over the DEs through the padded end table. Both passes are
-// split in chunks over the caller and a small pool of spinning workers (class Pool).
+// The velocity-Verlet step of jaxdem.integrate.step (drift, beam forces with masked
+// breaking, table reduction, kick, X_min / X_max conditions) and the force pass alone, as
+// XLA FFI custom calls for the CPU. Same arithmetic as jaxdem.beam.bond_law and
+// jaxdem.forces (the polynomial atan2, the masks), with two changes that only move
+// round-off: FMA contraction and one reciprocal shared by 1/L and 1/(L + L0).
+// Why it is faster than XLA's code for the same law: one pass over the bonds keeps each
+// bond's intermediates in registers and vectorises the law (XLA CPU materialises them
+// between ≈ 10 fusions), and one call per step (XLA launched each small DE-side fusion on
+// its thread pool). Phases — drift (DEs), bonds, reduction + kick (DEs) — are split in
+// chunks over the caller and a small pool of spinning workers (class Pool); the chunks
+// change who computes an entry, never how, so results do not depend on the threads.
 //
-// Built at first use by jaxdem/native/__init__.py (g++ -O3 -march=native, no fast-math:
-// results equal the JAX law to round-off).
+// Built at first use by jaxdem/native/__init__.py (g++ -O3 -march=native).
+#include <algorithm>
 #include <atomic>
 #include <chrono>
-#include <condition_variable>
-#include <mutex>
 #include <cmath>
-#include <cstdlib>
-#include <algorithm>
+#include <condition_variable>
 #include <cstdint>
+#include <cstdlib>
+#include <mutex>
 #include <thread>
 #include <type_traits>
 
@@ -405,55 +409,44 @@ ffi::Error Step(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<DT> v,
 
 }  // namespace
 
-#define JAXDEM_BIND_FORCES(DT)                \
-  ffi::Ffi::Bind()                            \
-      .Arg<ffi::Buffer<DT>>()                 \
-      .Arg<ffi::Buffer<DT>>()                 \
-      .Arg<ffi::Buffer<ffi::PRED>>()          \
-      .Arg<ffi::Buffer<ffi::S32>>()           \
-      .Arg<ffi::Buffer<ffi::S32>>()           \
-      .Arg<ffi::Buffer<DT>>()                 \
-      .Arg<ffi::Buffer<DT>>()                 \
-      .Arg<ffi::Buffer<DT>>()                 \
-      .Arg<ffi::Buffer<DT>>()                 \
-      .Arg<ffi::Buffer<ffi::S32>>()           \
-      .Arg<ffi::Buffer<DT>>()                 \
-      .Attr<bool>("breaking")                 \
-      .Ret<ffi::Buffer<DT>>()                 \
-      .Ret<ffi::Buffer<DT>>()                 \
-      .Ret<ffi::Buffer<ffi::PRED>>()          \
-      .Ret<ffi::Buffer<DT>>()
+// intact, i, j, d0, L0, k_axial, k_bend, table: the bond arguments of both handlers
+#define JAXDEM_BOND_ARGS(DT)                                                         \
+  .Arg<ffi::Buffer<ffi::PRED>>().Arg<ffi::Buffer<ffi::S32>>().Arg<ffi::Buffer<ffi::S32>>() \
+      .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>()          \
+      .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<ffi::S32>>()
 
-#define JAXDEM_BIND_STEP(DT)                  \
-  ffi::Ffi::Bind()                            \
-      .Arg<ffi::Buffer<DT>>()     /* u */     \
-      .Arg<ffi::Buffer<DT>>()     /* theta */ \
-      .Arg<ffi::Buffer<DT>>()     /* v */     \
-      .Arg<ffi::Buffer<DT>>()     /* omega */ \
-      .Arg<ffi::Buffer<DT>>()     /* f */     \
-      .Arg<ffi::Buffer<DT>>()     /* tau */   \
-      .Arg<ffi::Buffer<ffi::PRED>>()          \
-      .Arg<ffi::Buffer<ffi::S32>>()           \
-      .Arg<ffi::Buffer<ffi::S32>>()           \
-      .Arg<ffi::Buffer<DT>>()                 \
-      .Arg<ffi::Buffer<DT>>()                 \
-      .Arg<ffi::Buffer<DT>>()                 \
-      .Arg<ffi::Buffer<DT>>()                 \
-      .Arg<ffi::Buffer<ffi::S32>>()           \
-      .Arg<ffi::Buffer<DT>>()     /* inv_m */ \
-      .Arg<ffi::Buffer<DT>>()     /* inv_J */ \
-      .Arg<ffi::Buffer<ffi::PRED>>() /* fix_x */ \
-      .Arg<ffi::Buffer<ffi::PRED>>() /* xmax */  \
-      .Arg<ffi::Buffer<DT>>()                 \
-      .Attr<bool>("breaking")                 \
-      .Ret<ffi::Buffer<DT>>()                 \
-      .Ret<ffi::Buffer<DT>>()                 \
-      .Ret<ffi::Buffer<DT>>()                 \
-      .Ret<ffi::Buffer<DT>>()                 \
-      .Ret<ffi::Buffer<DT>>()                 \
-      .Ret<ffi::Buffer<DT>>()                 \
-      .Ret<ffi::Buffer<ffi::PRED>>()          \
-      .Ret<ffi::Buffer<DT>>()
+#define JAXDEM_BIND_FORCES(DT)                                               \
+  ffi::Ffi::Bind()                                                           \
+      .Arg<ffi::Buffer<DT>>() /* u */                                        \
+      .Arg<ffi::Buffer<DT>>() /* theta */                                    \
+      JAXDEM_BOND_ARGS(DT)                                                   \
+      .Arg<ffi::Buffer<DT>>() /* scalars */                                  \
+      .Attr<bool>("breaking")                                                \
+      .Ret<ffi::Buffer<DT>>() /* f */                                        \
+      .Ret<ffi::Buffer<DT>>() /* tau */                                      \
+      .Ret<ffi::Buffer<ffi::PRED>>() /* intact */                            \
+      .Ret<ffi::Buffer<DT>>() /* ends */
+
+#define JAXDEM_BIND_STEP(DT)                                                 \
+  ffi::Ffi::Bind()                                                           \
+      .Arg<ffi::Buffer<DT>>() /* u */                                        \
+      .Arg<ffi::Buffer<DT>>() /* theta */                                    \
+      .Arg<ffi::Buffer<DT>>() /* v */                                        \
+      .Arg<ffi::Buffer<DT>>() /* omega */                                    \
+      .Arg<ffi::Buffer<DT>>() /* f */                                        \
+      .Arg<ffi::Buffer<DT>>() /* tau */                                      \
+      JAXDEM_BOND_ARGS(DT)                                                   \
+      .Arg<ffi::Buffer<DT>>() /* inv_m */                                    \
+      .Arg<ffi::Buffer<DT>>() /* inv_J */                                    \
+      .Arg<ffi::Buffer<ffi::PRED>>() /* fix_x */                             \
+      .Arg<ffi::Buffer<ffi::PRED>>() /* xmax */                              \
+      .Arg<ffi::Buffer<DT>>() /* scalars */                                  \
+      .Attr<bool>("breaking")                                                \
+      .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* u, theta */          \
+      .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* v, omega */          \
+      .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* f, tau */            \
+      .Ret<ffi::Buffer<ffi::PRED>>() /* intact */                            \
+      .Ret<ffi::Buffer<DT>>() /* ends */
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_beam_forces_f64, Forces<ffi::F64>, JAXDEM_BIND_FORCES(ffi::F64));
 XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_beam_forces_f32, Forces<ffi::F32>, JAXDEM_BIND_FORCES(ffi::F32));
