@@ -98,7 +98,8 @@ def _static(args) -> int:
 
 TENSILE_KEYS = ("strain_rate", "protocol", "beam", "beam_young", "beam_poisson", "beam_radius_ratio",
                 "beam_strength", "density", "no_breaking", "max_strain", "max_steps",
-                "max_time", "dt_fraction", "precision", "record_every", "ramp_time", "quiet")
+                "max_time", "dt_fraction", "precision", "record_every", "ramp_time", "reduction",
+                "quiet")
 
 
 def _tensile(args) -> int:
@@ -111,7 +112,7 @@ def _tensile(args) -> int:
         density=args.density, breaking=not args.no_breaking, max_strain=args.max_strain,
         max_steps=args.max_steps, max_time=args.max_time, dt_fraction=args.dt_fraction,
         precision=args.precision, record_every=args.record_every, ramp_time=args.ramp_time,
-        progress=not args.quiet)
+        reduction=args.reduction, progress=not args.quiet)
     s = res.scalars
     sample_path = args.sample or defaults.sample_path("dense")
     if args.out:
@@ -149,6 +150,9 @@ def _add_tensile(sub):
     p.add_argument("--dt-fraction", type=float, default=0.15, metavar="C",
                    help="Δt as a fraction of Δt_c (default 0.15; must stay below the stability limit)")
     p.add_argument("--precision", choices=("float64", "float32"), default="float64")
+    p.add_argument("--reduction", choices=("auto", "native", "table", "segment_sum"), default="auto",
+                   help="force pass: native = compiled CPU step, table / segment_sum = JAX "
+                        "(default auto: native where it builds, else table)")
     p.add_argument("--record-every", type=int, default=None, metavar="K",
                    help="steps per history record (default: about 2000 records)")
     p.add_argument("--ramp-time", type=float, default=None, metavar="S",
@@ -217,6 +221,7 @@ REGISTER: list[str] = ["calibration.cli", "jaxdem.cli_sweep"]
 
 def main(argv=None) -> int:
     from jaxdem.integrate import NonFiniteError
+    from jaxdem.native import NativeUnavailable
     from jaxdem.sample.base import SampleError
     argv = sys.argv[1:] if argv is None else argv
     parser, subs = build_parser()
@@ -226,7 +231,7 @@ def main(argv=None) -> int:
         args.argv = tuple(argv)
         return int(args.func(args) or 0)
     except (CLIError, SampleError, ValueError, NonFiniteError, FileExistsError, OSError,
-            NotImplementedError) as e:
+            NotImplementedError, NativeUnavailable) as e:
         print(f"jaxdem: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

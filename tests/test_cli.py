@@ -110,3 +110,16 @@ def test_beam_file_feeds_static_and_tensile_and_flags_win(sample_file, tmp_path,
     calib.write_text('{"beam_young": -1}')
     assert main(["static", sample_file, "--beam", str(calib)]) == 2
     assert "beam file" in capsys.readouterr().err
+
+
+def test_tensile_reduction_flag_records_the_path_and_gives_the_same_run(sample_file, tmp_path, capsys):
+    from jaxdem import native
+    uts = {}
+    for red in ("table", "auto"):
+        out = tmp_path / f"run_{red}.h5"
+        assert main(["tensile", sample_file, "--out", str(out), "--json", "--reduction", red,
+                     *TENSILE_FAST]) == 0
+        uts[red] = _json(capsys)["uts"]
+        attrs, _ = io.read_run(out)
+        assert attrs["reduction"] == ("native" if red == "auto" and native.available() else "table")
+    assert uts["auto"] == pytest.approx(uts["table"], rel=1e-10)
