@@ -145,8 +145,13 @@ def measure(state: State, geo: Geometry, coef: Coef, cfg: Config, n_bonds0) -> d
     s_min = jnp.sum(jnp.where(geo.xmin, state.f[:, 0], 0.0)) / geo.s0
     s_max = -jnp.sum(jnp.where(geo.xmax, state.f[:, 0], 0.0)) / geo.s0
     ke = 0.5 * (jnp.sum(coef.mass[:, None] * state.v**2) + jnp.sum(coef.inertia * state.omega**2))
-    se = (forces.strain_energy(state.u, state.theta, state.intact, geo, coef)
-          if cfg.energies else jnp.zeros((), ke.dtype))
+    if not cfg.energies:
+        se = jnp.zeros((), ke.dtype)
+    elif cfg.reduction == "native":  # the kernel's energy pass (the XLA one cost ≈ a step)
+        from jaxdem import native
+        se = native.strain_energy(state.u, state.theta, state.intact, geo, coef)
+    else:
+        se = forces.strain_energy(state.u, state.theta, state.intact, geo, coef)
     broken = 1.0 - jnp.sum(state.intact).astype(ke.dtype) / n_bonds0
     return dict(time=t * un.time, strain=U / geo.lx, strain_rate=V / geo.lx / un.time,
                 stress_xmin=s_min * un.pressure, stress_xmax=s_max * un.pressure,

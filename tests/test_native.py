@@ -195,3 +195,17 @@ def test_without_a_compiler_auto_falls_back_and_native_says_why(tmp_path):
                        text=True, timeout=300)
     assert r.returncode == 0 and "OK" in r.stdout, r.stderr[-2000:]
     assert not list(tmp_path.glob("*.so"))  # nothing half-built left behind
+
+
+def test_energy_pass_matches_the_jax_strain_energy():
+    s, units, geo, p = _lattice_run()
+    st = _perturbed(geo)
+    coef = integrate.coefficients(p, geo, units, jnp.float64)
+    intact = jnp.arange(geo.n_bonds) % 3 != 0  # a third broken: the mask is applied
+    ref = forces.strain_energy(st.u, st.theta, intact, geo, coef)
+    e = native.strain_energy(st.u, st.theta, intact, geo, coef)
+    assert float(ref) > 0
+    assert float(e) == pytest.approx(float(ref), rel=1e-12)
+    g = jax.grad(native.strain_energy)(st.u, st.theta, intact, geo, coef)
+    np.testing.assert_allclose(g, jax.grad(forces.strain_energy)(st.u, st.theta, intact, geo, coef),
+                               rtol=1e-12, atol=1e-14)

@@ -39,6 +39,8 @@ _TARGETS = {jnp.dtype("float64"): "jaxdem_beam_forces_f64",
             jnp.dtype("float32"): "jaxdem_beam_forces_f32"}
 _STEP_TARGETS = {jnp.dtype("float64"): "jaxdem_verlet_step_f64",
                  jnp.dtype("float32"): "jaxdem_verlet_step_f32"}
+_ENERGY_TARGETS = {jnp.dtype("float64"): "jaxdem_bond_energy_f64",
+                   jnp.dtype("float32"): "jaxdem_bond_energy_f32"}
 _STATE: dict = {}
 
 
@@ -106,7 +108,7 @@ def _load() -> None:
         return
     try:
         lib = ctypes.cdll.LoadLibrary(str(_compile()))
-        for name in (*_TARGETS.values(), *_STEP_TARGETS.values()):
+        for name in (*_TARGETS.values(), *_STEP_TARGETS.values(), *_ENERGY_TARGETS.values()):
             jax.ffi.register_ffi_target(name, jax.ffi.pycapsule(getattr(lib, name)),
                                         platform="cpu")
         _STATE["lib"] = lib
@@ -224,6 +226,30 @@ def step(state, geo, coef, cfg):
     conditions included), in one kernel call: drift, forces, kick."""
     _check_dtype(state.u.dtype)
     return _step(state, geo, coef, cfg)
+
+
+@jax.custom_jvp
+def _energy(u, theta, intact, geo, coef):
+    dtype = u.dtype
+    c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
+    call = jax.ffi.ffi_call(_ENERGY_TARGETS[jnp.dtype(dtype)],
+                            jax.ShapeDtypeStruct(geo.L0.shape, dtype), vmap_method="sequential")
+    U = call(u, theta, geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_bend))
+    return jnp.sum(jnp.where(intact, U, 0.0))
+
+
+@_energy.defjvp
+def _energy_jvp(primals, tangents):
+    from jaxdem import forces
+
+    _, t_out = jax.jvp(forces.strain_energy, primals, tangents)
+    return _energy(*primals), t_out
+
+
+def strain_energy(u, theta, intact, geo, coef):
+    """Σ U over intact bonds, as `jaxdem.forces.strain_energy` (the records' energy pass)."""
+    _check_dtype(u.dtype)
+    return _energy(u, theta, intact, geo, coef)
 
 
 def kernel_stats(reset: bool = False) -> tuple[float, int]:

@@ -91,6 +91,7 @@ struct Args {
   const bool *fix_x = nullptr, *xmax = nullptr;
   T dt = 0, U = 0, V = 0;
   T *u_out = nullptr, *th_out = nullptr, *v_out = nullptr, *w_out = nullptr;
+  T* energy = nullptr;  // the energy pass only: U of every bond (M,), unmasked
 };
 
 // Half kick and drift of DEs [lo, hi) (integrate.step, same operation order): v½, ω½
@@ -184,9 +185,29 @@ void bonds_impl(const Args<T>& a, int64_t lo, int64_t hi) {
   }
 }
 
+// Bond energies U = ½ k_a ext² + k_b (φ_i² + φ_i φ_j + φ_j²) (jaxdem.beam.bond_energy_law).
+template <typename T>
+void energies(const Args<T>& a, int64_t lo, int64_t hi) {
+  const T* __restrict u = a.u;
+  const T* __restrict th = a.theta;
+  T* __restrict out = a.energy;
+  for (int64_t b = lo; b < hi; ++b) {
+    const int64_t i = a.bi[b], j = a.bj[b];
+    const T dux = u[2 * j] - u[2 * i], duy = u[2 * j + 1] - u[2 * i + 1];
+    const T d0x = a.d0[2 * b], d0y = a.d0[2 * b + 1];
+    const T dx = d0x + dux, dy = d0y + duy;
+    const T L = std::sqrt(dx * dx + dy * dy);
+    const T ext = (T(2) * (d0x * dux + d0y * duy) + (dux * dux + duy * duy)) / (L + a.L0[b]);
+    const T beta = atan2_poly(d0x * duy - d0y * dux, d0x * dx + d0y * dy);
+    const T phi_i = wrap_angle(th[i] - beta), phi_j = wrap_angle(th[j] - beta);
+    out[b] = T(0.5) * a.ka[b] * ext * ext + a.kb[b] * (phi_i * phi_i + phi_i * phi_j + phi_j * phi_j);
+  }
+}
+
 template <typename T>
 void bonds(const Args<T>& a, int64_t lo, int64_t hi) {
-  if (a.breaking) bonds_impl<T, true>(a, lo, hi);
+  if (a.energy) energies(a, lo, hi);
+  else if (a.breaking) bonds_impl<T, true>(a, lo, hi);
   else bonds_impl<T, false>(a, lo, hi);
 }
 
@@ -317,14 +338,16 @@ class Pool {
 
 template <typename T>
 void run_pass(Args<T>& a) {
-  T* pad = a.ends + 3 * 2 * a.m;
-  pad[0] = pad[1] = pad[2] = T(0);
+  if (a.ends) {
+    T* pad = a.ends + 3 * 2 * a.m;
+    pad[0] = pad[1] = pad[2] = T(0);
+  }
   Shared<T> sh;
   sh.a = &a;
   sh.bond_chunk = 2048;
   sh.de_chunk = 1024;
   sh.n_bond_chunks = (a.m + sh.bond_chunk - 1) / sh.bond_chunk;
-  sh.n_de_chunks = (a.n + sh.de_chunk - 1) / sh.de_chunk;
+  sh.n_de_chunks = a.energy ? 0 : (a.n + sh.de_chunk - 1) / sh.de_chunk;
   sh.n_drift_chunks = a.v_out ? sh.n_de_chunks : 0;
   const auto t0 = std::chrono::steady_clock::now();
   Pool::get().run(&Shared<T>::run, &sh);
@@ -407,6 +430,25 @@ ffi::Error Step(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<DT> v,
   return ffi::Error::Success();
 }
 
+// Unmasked energy of every bond at (u, θ), for the strain-energy records.
+template <ffi::DataType DT>
+ffi::Error Energy(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<ffi::S32> bi,
+                  ffi::Buffer<ffi::S32> bj, ffi::Buffer<DT> d0, ffi::Buffer<DT> L0,
+                  ffi::Buffer<DT> ka, ffi::Buffer<DT> kb, ffi::ResultBuffer<DT> energy) {
+  using T = ffi::NativeType<DT>;
+  const int64_t n = theta.element_count(), m = L0.element_count();
+  if (u.element_count() != 2 * n || d0.element_count() != 2 * m || bi.element_count() != m ||
+      bj.element_count() != m || ka.element_count() != m || kb.element_count() != m ||
+      energy->element_count() != m)
+    return ffi::Error::InvalidArgument("jaxdem beam kernel: inconsistent shapes");
+  Args<T> a{u.typed_data(), theta.typed_data(), nullptr, bi.typed_data(), bj.typed_data(),
+            d0.typed_data(), L0.typed_data(), ka.typed_data(), kb.typed_data(), nullptr,
+            T(0), T(0), T(0), false, n, m, 0, nullptr, nullptr, nullptr, nullptr};
+  a.energy = energy->typed_data();
+  run_pass(a);
+  return ffi::Error::Success();
+}
+
 }  // namespace
 
 // intact, i, j, d0, L0, k_axial, k_bend, table: the bond arguments of both handlers
@@ -452,6 +494,18 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_beam_forces_f64, Forces<ffi::F64>, JAXDEM_B
 XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_beam_forces_f32, Forces<ffi::F32>, JAXDEM_BIND_FORCES(ffi::F32));
 XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_verlet_step_f64, Step<ffi::F64>, JAXDEM_BIND_STEP(ffi::F64));
 XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_verlet_step_f32, Step<ffi::F32>, JAXDEM_BIND_STEP(ffi::F32));
+
+#define JAXDEM_BIND_ENERGY(DT)                                                          \
+  ffi::Ffi::Bind()                                                                      \
+      .Arg<ffi::Buffer<DT>>() /* u */                                                   \
+      .Arg<ffi::Buffer<DT>>() /* theta */                                               \
+      .Arg<ffi::Buffer<ffi::S32>>().Arg<ffi::Buffer<ffi::S32>>() /* i, j */             \
+      .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>() /* d0, L0 */                       \
+      .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>() /* k_axial, k_bend */              \
+      .Ret<ffi::Buffer<DT>>() /* U per bond */
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_bond_energy_f64, Energy<ffi::F64>, JAXDEM_BIND_ENERGY(ffi::F64));
+XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_bond_energy_f32, Energy<ffi::F32>, JAXDEM_BIND_ENERGY(ffi::F32));
 
 // Seconds spent in the force pass and the number of passes since the last reset.
 extern "C" void jaxdem_kernel_stats(double* seconds, int64_t* calls, int reset) {
