@@ -2,15 +2,15 @@
 
     python bench/time_vs_error.py                       # embedded porous sample, 1e5/1e7/1e8 1/s
     python bench/time_vs_error.py --rates 1e7 1e8 --out docs/figures/tve
-    python bench/time_vs_error.py --sample study        # the 22.6 k-DE study sample (hours at 1e5)
+    python bench/time_vs_error.py --sample study        # the 22.6 k-DE study sample (≈ 20 min at 1e5)
     python bench/time_vs_error.py --rates 1e5 --fractions 0.05 0.15 0.35 --float32 0.15 \
         --strides --radii --out docs/figures/time_vs_error_1e5
-    python bench/time_vs_error.py --sample study --rates 1e7 1e8 --fractions 0.05 0.15 0.35 \
-        --float32 0.15 --strides 4 --radii --out docs/figures/time_vs_error_study
-    python bench/time_vs_error.py --sample study --rates 1e5 --fractions 0.05 0.15 0.25 0.35 \
-        --float32 0.15 0.35 --strides --radii --out docs/figures/time_vs_error_study_1e5
-    python bench/time_vs_error.py --sample study --rates 1e7 1e8 --fractions 0.05 0.15 \
-        --float32 --strides --radii 2.75e-9 2.2e-9 --out docs/figures/time_vs_error_study_res
+    python bench/time_vs_error.py --sample study --rates 1e7 1e8 \
+        --fractions 0.05 0.1 0.15 0.25 0.35 0.5 --float32 0.05 0.15 0.35 --strides 4 16 \
+        --radii 2.75e-9 2.2e-9 --out docs/figures/time_vs_error_study
+    python bench/time_vs_error.py --sample study --rates 1e5 \
+        --fractions 0.05 0.1 0.15 0.25 0.35 0.5 --float32 0.15 0.35 --strides 4 16 \
+        --radii 2.75e-9 2.2e-9 --resolution-rates 1e5 --out docs/figures/time_vs_error_study_1e5
 
 For each strain rate, one factor at a time is varied about the defaults (Δt = 0.15 Δt_c,
 float64, the automatic record stride, the sample as given): Δt fraction 0.05–0.5,

@@ -117,18 +117,19 @@ def _load() -> None:
 
 
 def available() -> bool:
-    """True when the kernel is built (or builds now) and JAX runs on the CPU."""
+    """True when JAX runs on the CPU and the kernel is built (or builds now)."""
+    if jax.default_backend() != "cpu":  # nothing to compile for a GPU run
+        return False
     _load()
-    return "lib" in _STATE and jax.default_backend() == "cpu"
+    return "lib" in _STATE
 
 
 def build_error() -> str | None:
-    _load()
-    if "error" in _STATE:
-        return _STATE["error"]
+    """Why `available()` is False (None when it is True)."""
     if jax.default_backend() != "cpu":
         return f"the native kernel is CPU only (default backend: {jax.default_backend()})"
-    return None
+    _load()
+    return _STATE.get("error")
 
 
 def _require():
