@@ -7,7 +7,8 @@ alone, as `jaxdem.forces.particle_forces`. Both give the JAX path's numbers to r
 intermediates stay in registers, the law loop is vectorised, and every phase is split
 over the cores by a small spinning thread pool (beam_kernel.cc). Results do not depend
 on the number of threads. Derivatives (jvp, grad) use the JAX law (`custom_jvp`); under
-`vmap` the members run one after another. CPU only: on GPU use "table" or "segment_sum".
+`vmap` every operand is broadcast to the batch and the kernel runs the members one after
+another, each on all threads. CPU only: on GPU use "table" or "segment_sum".
 
 The kernel is compiled at first use by the C++ compiler (`$CXX`, else g++) against the
 XLA FFI headers that ship with jaxlib, into a cache keyed on the source, flags, jaxlib,
@@ -147,7 +148,7 @@ def _call(u, theta, intact, geo, coef, breaking: bool):
     n, m = theta.shape[0], geo.L0.shape[0]
     out = (jax.ShapeDtypeStruct((n, 2), dt), jax.ShapeDtypeStruct((n,), dt),
            jax.ShapeDtypeStruct((m,), jnp.bool_), jax.ShapeDtypeStruct((2 * m + 1, 3), dt))
-    call = jax.ffi.ffi_call(_TARGETS[jnp.dtype(dt)], out, vmap_method="sequential")
+    call = jax.ffi.ffi_call(_TARGETS[jnp.dtype(dt)], out, vmap_method="broadcast_all")
     f, tau, new_intact, _ = call(u, theta, intact, geo.i, geo.j, geo.d0.astype(dt),
                                  geo.L0.astype(dt), coef.k_axial.astype(dt),
                                  coef.k_bend.astype(dt), geo.table, scalars,
@@ -197,7 +198,7 @@ def _step_call(state, geo, coef, cfg):
     # state in place: without the aliases XLA copied the seven new state arrays back into
     # the scan carry every step (≈ 100 µs a step on 26 k DEs). Safe: every phase writes
     # only entries it has read (drift: its DE; bonds: their mask; reduce: f, τ of its DE).
-    call = jax.ffi.ffi_call(_STEP_TARGETS[jnp.dtype(dtype)], out, vmap_method="sequential",
+    call = jax.ffi.ffi_call(_STEP_TARGETS[jnp.dtype(dtype)], out, vmap_method="broadcast_all",
                             input_output_aliases={k: k for k in range(7)})
     c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
     u, theta, v, omega, f, tau, intact, _ = call(
@@ -234,7 +235,7 @@ def _energy(u, theta, intact, geo, coef):
     dtype = u.dtype
     c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
     call = jax.ffi.ffi_call(_ENERGY_TARGETS[jnp.dtype(dtype)],
-                            jax.ShapeDtypeStruct(geo.L0.shape, dtype), vmap_method="sequential")
+                            jax.ShapeDtypeStruct(geo.L0.shape, dtype), vmap_method="broadcast_all")
     U = call(u, theta, geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_bend))
     return jnp.sum(jnp.where(intact, U, 0.0))
 

@@ -356,17 +356,31 @@ void run_pass(Args<T>& a) {
   g_calls.fetch_add(1, std::memory_order_relaxed);
 }
 
-template <typename T, ffi::DataType DT>
-bool shapes_ok(const ffi::Buffer<DT>& theta, const ffi::Buffer<DT>& u, int64_t m,
-               const ffi::Buffer<ffi::S32>& bi, const ffi::Buffer<ffi::S32>& bj,
-               const ffi::Buffer<DT>& d0, const ffi::Buffer<ffi::S32>& table,
-               const ffi::Buffer<DT>& scalars, int64_t n_scalars, int64_t ends) {
-  const int64_t n = theta.element_count();
-  const auto td = table.dimensions();
-  return u.element_count() == 2 * n && d0.element_count() == 2 * m && td.size() == 2 &&
-         td[0] == n && bi.element_count() == m && bj.element_count() == m &&
-         scalars.element_count() == n_scalars && ends == 3 * (2 * m + 1);
+// Under vmap (vmap_method="broadcast_all") every operand gets the same leading batch
+// dimensions: B members, one after another, each split over the threads as usual.
+// Per-member sizes come from the trailing dimension(s); every operand must hold B × its
+// per-member count.
+struct Batch {
+  int64_t B = 1, n = 0, m = 0, k = 0;
+  bool ok = true;
+  void check(int64_t count, int64_t per) { ok = ok && count == B * per; }
+};
+
+template <typename ThetaBuf, typename L0Buf>
+Batch batch_of(const ThetaBuf& theta, const L0Buf& L0) {
+  Batch bt;
+  const auto td = theta.dimensions();
+  bt.n = td.size() ? td[td.size() - 1] : 1;
+  bt.B = bt.n ? theta.element_count() / bt.n : 1;
+  const auto ld = L0.dimensions();
+  bt.m = ld.size() ? ld[ld.size() - 1] : 1;
+  return bt;
 }
+
+template <typename T, typename Buf>
+T* member(Buf& buf, int64_t b, int64_t per) { return buf.typed_data() + b * per; }
+template <typename T, typename Buf>
+T* member(Buf* buf, int64_t b, int64_t per) { return buf->typed_data() + b * per; }
 
 // Forces of the configuration (u, θ): scalars = [1/A, R_B/I, σ_B^f].
 template <ffi::DataType DT>
@@ -378,16 +392,30 @@ ffi::Error Forces(ffi::Buffer<DT> u, ffi::Buffer<DT> theta,
                   ffi::ResultBuffer<DT> tau, ffi::ResultBuffer<ffi::PRED> intact_out,
                   ffi::ResultBuffer<DT> ends) {
   using T = ffi::NativeType<DT>;
-  const int64_t n = theta.element_count(), m = L0.element_count();
-  if (!shapes_ok<T>(theta, u, m, bi, bj, d0, table, scalars, 3, ends->element_count()))
+  Batch bt = batch_of(theta, L0);
+  const int64_t n = bt.n, m = bt.m;
+  const auto tdims = table.dimensions();
+  bt.k = tdims.size() >= 2 ? tdims[tdims.size() - 1] : 0;
+  bt.check(u.element_count(), 2 * n); bt.check(intact.element_count(), m);
+  bt.check(bi.element_count(), m); bt.check(bj.element_count(), m);
+  bt.check(d0.element_count(), 2 * m); bt.check(ka.element_count(), m);
+  bt.check(kb.element_count(), m); bt.check(table.element_count(), n * bt.k);
+  bt.check(scalars.element_count(), 3); bt.check(f->element_count(), 2 * n);
+  bt.check(tau->element_count(), n);
+  bt.check(intact_out->element_count(), m); bt.check(ends->element_count(), 3 * (2 * m + 1));
+  if (!bt.ok || bt.k == 0)
     return ffi::Error::InvalidArgument("jaxdem beam kernel: inconsistent shapes");
-  const T* sc = scalars.typed_data();
-  Args<T> a{u.typed_data(), theta.typed_data(), intact.typed_data(), bi.typed_data(),
-            bj.typed_data(), d0.typed_data(), L0.typed_data(), ka.typed_data(),
-            kb.typed_data(), table.typed_data(), sc[0], sc[1], sc[2], breaking, n, m,
-            table.dimensions()[1], f->typed_data(), tau->typed_data(),
-            intact_out->typed_data(), ends->typed_data()};
-  run_pass(a);
+  for (int64_t b = 0; b < bt.B; ++b) {
+    const T* sc = member<const T>(scalars, b, 3);
+    Args<T> a{member<const T>(u, b, 2 * n), member<const T>(theta, b, n),
+              member<const bool>(intact, b, m), member<const int32_t>(bi, b, m),
+              member<const int32_t>(bj, b, m), member<const T>(d0, b, 2 * m),
+              member<const T>(L0, b, m), member<const T>(ka, b, m), member<const T>(kb, b, m),
+              member<const int32_t>(table, b, n * bt.k), sc[0], sc[1], sc[2], breaking, n, m,
+              bt.k, member<T>(&*f, b, 2 * n), member<T>(&*tau, b, n),
+              member<bool>(&*intact_out, b, m), member<T>(&*ends, b, 3 * (2 * m + 1))};
+    run_pass(a);
+  }
   return ffi::Error::Success();
 }
 
@@ -406,27 +434,46 @@ ffi::Error Step(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<DT> v,
                 ffi::ResultBuffer<DT> f, ffi::ResultBuffer<DT> tau,
                 ffi::ResultBuffer<ffi::PRED> intact_out, ffi::ResultBuffer<DT> ends) {
   using T = ffi::NativeType<DT>;
-  const int64_t n = theta.element_count(), m = L0.element_count();
-  if (!shapes_ok<T>(theta, u, m, bi, bj, d0, table, scalars, 6, ends->element_count()) ||
-      v.element_count() != 2 * n || f0.element_count() != 2 * n || omega.element_count() != n ||
-      tau0.element_count() != n || inv_m.element_count() != n || inv_J.element_count() != n ||
-      fix_x.element_count() != n || xmax.element_count() != n)
+  Batch bt = batch_of(theta, L0);
+  const int64_t n = bt.n, m = bt.m;
+  const auto tdims = table.dimensions();
+  bt.k = tdims.size() >= 2 ? tdims[tdims.size() - 1] : 0;
+  bt.check(u.element_count(), 2 * n); bt.check(v.element_count(), 2 * n);
+  bt.check(omega.element_count(), n); bt.check(f0.element_count(), 2 * n);
+  bt.check(tau0.element_count(), n); bt.check(intact.element_count(), m);
+  bt.check(bi.element_count(), m); bt.check(bj.element_count(), m);
+  bt.check(d0.element_count(), 2 * m); bt.check(ka.element_count(), m);
+  bt.check(kb.element_count(), m); bt.check(table.element_count(), n * bt.k);
+  bt.check(inv_m.element_count(), n); bt.check(inv_J.element_count(), n);
+  bt.check(fix_x.element_count(), n); bt.check(xmax.element_count(), n);
+  bt.check(scalars.element_count(), 6); bt.check(u_out->element_count(), 2 * n);
+  bt.check(th_out->element_count(), n);
+  bt.check(v_out->element_count(), 2 * n); bt.check(w_out->element_count(), n);
+  bt.check(f->element_count(), 2 * n);
+  bt.check(tau->element_count(), n); bt.check(intact_out->element_count(), m);
+  bt.check(ends->element_count(), 3 * (2 * m + 1));
+  if (!bt.ok || bt.k == 0)
     return ffi::Error::InvalidArgument("jaxdem beam kernel: inconsistent shapes");
-  const T* sc = scalars.typed_data();
-  // the bond pass reads the drifted u, θ (u_out, th_out), written by the drift phase
-  Args<T> a{u_out->typed_data(), th_out->typed_data(), intact.typed_data(), bi.typed_data(),
-            bj.typed_data(), d0.typed_data(), L0.typed_data(), ka.typed_data(),
-            kb.typed_data(), table.typed_data(), sc[0], sc[1], sc[2], breaking, n, m,
-            table.dimensions()[1], f->typed_data(), tau->typed_data(),
-            intact_out->typed_data(), ends->typed_data()};
-  a.u0 = u.typed_data(); a.th0 = theta.typed_data(); a.v0 = v.typed_data();
-  a.w0 = omega.typed_data(); a.f0 = f0.typed_data(); a.tau0 = tau0.typed_data();
-  a.inv_m = inv_m.typed_data(); a.inv_J = inv_J.typed_data();
-  a.fix_x = fix_x.typed_data(); a.xmax = xmax.typed_data();
-  a.dt = sc[3]; a.U = sc[4]; a.V = sc[5];
-  a.u_out = u_out->typed_data(); a.th_out = th_out->typed_data();
-  a.v_out = v_out->typed_data(); a.w_out = w_out->typed_data();
-  run_pass(a);
+  for (int64_t b = 0; b < bt.B; ++b) {
+    const T* sc = member<const T>(scalars, b, 6);
+    // the bond pass reads the drifted u, θ (u_out, th_out), written by the drift phase
+    Args<T> a{member<const T>(&*u_out, b, 2 * n), member<const T>(&*th_out, b, n),
+              member<const bool>(intact, b, m), member<const int32_t>(bi, b, m),
+              member<const int32_t>(bj, b, m), member<const T>(d0, b, 2 * m),
+              member<const T>(L0, b, m), member<const T>(ka, b, m), member<const T>(kb, b, m),
+              member<const int32_t>(table, b, n * bt.k), sc[0], sc[1], sc[2], breaking, n, m,
+              bt.k, member<T>(&*f, b, 2 * n), member<T>(&*tau, b, n),
+              member<bool>(&*intact_out, b, m), member<T>(&*ends, b, 3 * (2 * m + 1))};
+    a.u0 = member<const T>(u, b, 2 * n); a.th0 = member<const T>(theta, b, n);
+    a.v0 = member<const T>(v, b, 2 * n); a.w0 = member<const T>(omega, b, n);
+    a.f0 = member<const T>(f0, b, 2 * n); a.tau0 = member<const T>(tau0, b, n);
+    a.inv_m = member<const T>(inv_m, b, n); a.inv_J = member<const T>(inv_J, b, n);
+    a.fix_x = member<const bool>(fix_x, b, n); a.xmax = member<const bool>(xmax, b, n);
+    a.dt = sc[3]; a.U = sc[4]; a.V = sc[5];
+    a.u_out = member<T>(&*u_out, b, 2 * n); a.th_out = member<T>(&*th_out, b, n);
+    a.v_out = member<T>(&*v_out, b, 2 * n); a.w_out = member<T>(&*w_out, b, n);
+    run_pass(a);
+  }
   return ffi::Error::Success();
 }
 
@@ -436,16 +483,22 @@ ffi::Error Energy(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<ffi::S32
                   ffi::Buffer<ffi::S32> bj, ffi::Buffer<DT> d0, ffi::Buffer<DT> L0,
                   ffi::Buffer<DT> ka, ffi::Buffer<DT> kb, ffi::ResultBuffer<DT> energy) {
   using T = ffi::NativeType<DT>;
-  const int64_t n = theta.element_count(), m = L0.element_count();
-  if (u.element_count() != 2 * n || d0.element_count() != 2 * m || bi.element_count() != m ||
-      bj.element_count() != m || ka.element_count() != m || kb.element_count() != m ||
-      energy->element_count() != m)
-    return ffi::Error::InvalidArgument("jaxdem beam kernel: inconsistent shapes");
-  Args<T> a{u.typed_data(), theta.typed_data(), nullptr, bi.typed_data(), bj.typed_data(),
-            d0.typed_data(), L0.typed_data(), ka.typed_data(), kb.typed_data(), nullptr,
-            T(0), T(0), T(0), false, n, m, 0, nullptr, nullptr, nullptr, nullptr};
-  a.energy = energy->typed_data();
-  run_pass(a);
+  Batch bt = batch_of(theta, L0);
+  const int64_t n = bt.n, m = bt.m;
+  bt.check(u.element_count(), 2 * n); bt.check(bi.element_count(), m);
+  bt.check(bj.element_count(), m); bt.check(d0.element_count(), 2 * m);
+  bt.check(ka.element_count(), m); bt.check(kb.element_count(), m);
+  bt.check(energy->element_count(), m);
+  if (!bt.ok) return ffi::Error::InvalidArgument("jaxdem beam kernel: inconsistent shapes");
+  for (int64_t b = 0; b < bt.B; ++b) {
+    Args<T> a{member<const T>(u, b, 2 * n), member<const T>(theta, b, n), nullptr,
+              member<const int32_t>(bi, b, m), member<const int32_t>(bj, b, m),
+              member<const T>(d0, b, 2 * m), member<const T>(L0, b, m),
+              member<const T>(ka, b, m), member<const T>(kb, b, m), nullptr, T(0), T(0), T(0),
+              false, n, m, 0, nullptr, nullptr, nullptr, nullptr};
+    a.energy = member<T>(&*energy, b, m);
+    run_pass(a);
+  }
   return ffi::Error::Success();
 }
 
