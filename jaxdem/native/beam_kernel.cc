@@ -382,6 +382,21 @@ T* member(Buf& buf, int64_t b, int64_t per) { return buf.typed_data() + b * per;
 template <typename T, typename Buf>
 T* member(Buf* buf, int64_t b, int64_t per) { return buf->typed_data() + b * per; }
 
+// The bond-pass arguments of member b (u, θ: where that member's bonds read them).
+template <typename T, typename F, typename P, typename I, typename RF, typename RP>
+Args<T> member_args(const T* u, const T* th, const P& intact, const I& bi, const I& bj,
+                    const F& d0, const F& L0, const F& ka, const F& kb, const I& table,
+                    const T* sc, bool breaking, const Batch& bt, int64_t b, RF* f, RF* tau,
+                    RP* intact_out, RF* ends) {
+  const int64_t n = bt.n, m = bt.m;
+  return Args<T>{u, th, member<const bool>(intact, b, m), member<const int32_t>(bi, b, m),
+                 member<const int32_t>(bj, b, m), member<const T>(d0, b, 2 * m),
+                 member<const T>(L0, b, m), member<const T>(ka, b, m), member<const T>(kb, b, m),
+                 member<const int32_t>(table, b, n * bt.k), sc[0], sc[1], sc[2], breaking, n, m,
+                 bt.k, member<T>(f, b, 2 * n), member<T>(tau, b, n),
+                 member<bool>(intact_out, b, m), member<T>(ends, b, 3 * (2 * m + 1))};
+}
+
 // Forces of the configuration (u, θ): scalars = [1/A, R_B/I, σ_B^f].
 template <ffi::DataType DT>
 ffi::Error Forces(ffi::Buffer<DT> u, ffi::Buffer<DT> theta,
@@ -406,14 +421,10 @@ ffi::Error Forces(ffi::Buffer<DT> u, ffi::Buffer<DT> theta,
   if (!bt.ok || bt.k == 0)
     return ffi::Error::InvalidArgument("jaxdem beam kernel: inconsistent shapes");
   for (int64_t b = 0; b < bt.B; ++b) {
-    const T* sc = member<const T>(scalars, b, 3);
-    Args<T> a{member<const T>(u, b, 2 * n), member<const T>(theta, b, n),
-              member<const bool>(intact, b, m), member<const int32_t>(bi, b, m),
-              member<const int32_t>(bj, b, m), member<const T>(d0, b, 2 * m),
-              member<const T>(L0, b, m), member<const T>(ka, b, m), member<const T>(kb, b, m),
-              member<const int32_t>(table, b, n * bt.k), sc[0], sc[1], sc[2], breaking, n, m,
-              bt.k, member<T>(&*f, b, 2 * n), member<T>(&*tau, b, n),
-              member<bool>(&*intact_out, b, m), member<T>(&*ends, b, 3 * (2 * m + 1))};
+    Args<T> a = member_args<T>(member<const T>(u, b, 2 * n), member<const T>(theta, b, n),
+                               intact, bi, bj, d0, L0, ka, kb, table,
+                               member<const T>(scalars, b, 3), breaking, bt, b, &*f, &*tau,
+                               &*intact_out, &*ends);
     run_pass(a);
   }
   return ffi::Error::Success();
@@ -457,13 +468,9 @@ ffi::Error Step(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<DT> v,
   for (int64_t b = 0; b < bt.B; ++b) {
     const T* sc = member<const T>(scalars, b, 6);
     // the bond pass reads the drifted u, θ (u_out, th_out), written by the drift phase
-    Args<T> a{member<const T>(&*u_out, b, 2 * n), member<const T>(&*th_out, b, n),
-              member<const bool>(intact, b, m), member<const int32_t>(bi, b, m),
-              member<const int32_t>(bj, b, m), member<const T>(d0, b, 2 * m),
-              member<const T>(L0, b, m), member<const T>(ka, b, m), member<const T>(kb, b, m),
-              member<const int32_t>(table, b, n * bt.k), sc[0], sc[1], sc[2], breaking, n, m,
-              bt.k, member<T>(&*f, b, 2 * n), member<T>(&*tau, b, n),
-              member<bool>(&*intact_out, b, m), member<T>(&*ends, b, 3 * (2 * m + 1))};
+    Args<T> a = member_args<T>(member<const T>(&*u_out, b, 2 * n),
+                               member<const T>(&*th_out, b, n), intact, bi, bj, d0, L0, ka, kb,
+                               table, sc, breaking, bt, b, &*f, &*tau, &*intact_out, &*ends);
     a.u0 = member<const T>(u, b, 2 * n); a.th0 = member<const T>(theta, b, n);
     a.v0 = member<const T>(v, b, 2 * n); a.w0 = member<const T>(omega, b, n);
     a.f0 = member<const T>(f0, b, 2 * n); a.tau0 = member<const T>(tau0, b, n);
