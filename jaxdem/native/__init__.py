@@ -3,7 +3,7 @@
 `step` does what `jaxdem.integrate.step` does (drift, beam forces with masked breaking,
 kick, the X_min / X_max conditions) in one call; `particle_forces` is the force pass
 alone, as `jaxdem.forces.particle_forces`. Both give the JAX path's numbers to round-off
-(tests/test_native.py) at ≈ 2.5–3× its speed on CPU (docs/performance.md §1): each bond's
+(tests/test_native.py) at 3–5× its speed on CPU (docs/performance.md §1): each bond's
 intermediates stay in registers, the law loop is vectorised, and every phase is split
 over the cores by a small spinning thread pool (beam_kernel.cc). Results do not depend
 on the number of threads. Derivatives (jvp, grad) use the JAX law (`custom_jvp`); under
