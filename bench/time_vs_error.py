@@ -54,11 +54,17 @@ def run(sample, rate, fraction=0.15, precision="float64", stride_mult=1, base_st
     r = tensile_test(sample, strain_rate=rate, protocol="quasistatic", dt_fraction=fraction,
                      precision=precision,
                      record_every=None if base_stride is None else base_stride * stride_mult)
-    s = r.scalars
+    s, h = r.scalars, r.history
     return dict(uts=s["uts"], modulus=s["apparent_modulus"], broken=s["broken_ratio"],
                 n_steps=s["n_steps"], stride=r.config["record_every"],
                 run_s=s["step_time_s"] * s["n_steps"], compile_s=s["compile_time_s"],
-                wall_s=time.perf_counter() - t0, n_de=sample.n_particles)
+                wall_s=time.perf_counter() - t0, n_de=sample.n_particles,
+                t_uts=s["time_at_uts"], _t=h["time"], _b=h["broken_ratio"])
+
+
+def broken_at(row, t):
+    """Broken ratio of a run at time t (NaN if the run stopped before t)."""
+    return float(np.interp(t, row["_t"], row["_b"])) if t <= row["_t"][-1] else float("nan")
 
 
 def errors(row, ref):
@@ -66,7 +72,14 @@ def errors(row, ref):
     for k in ("uts", "modulus"):
         e[f"err_{k}"] = abs(row[k] / ref[k] - 1) if np.isfinite(row[k]) and ref[k] else float("nan")
     e["err_broken"] = abs(row["broken"] - ref["broken"]) / max(ref["broken"], 1e-12)
-    errs = [e["err_uts"], e["err_modulus"], e["err_broken"]]
+    # the final ratio depends on when the broken-sample stop fired (it is checked once per
+    # chunk while the ratio creeps): the front compares the ratio at one time instead,
+    # twice the reference's time of the UTS
+    t2 = 2.0 * ref["t_uts"]
+    e["broken_2t"], b_ref = broken_at(row, t2), broken_at(ref, t2)
+    e["err_broken_2t"] = abs(e["broken_2t"] - b_ref) / max(b_ref, 1e-12)
+    b_err = e["err_broken_2t"] if np.isfinite(e["err_broken_2t"]) else e["err_broken"]
+    errs = [e["err_uts"], e["err_modulus"], b_err]
     # a quantity the run could not measure (e.g. too few records in the modulus window)
     # counts as a 100 % error: such a setting is not on the front
     e["err_max"] = 1.0 if np.any(np.isnan(errs)) else float(max(errs))
@@ -102,7 +115,8 @@ def main(argv=None):
     if a.replot:
         rows = json.loads(Path(a.replot).read_text())
         for r in rows:
-            errs = [r["err_uts"], r["err_modulus"], r["err_broken"]]
+            b = r.get("err_broken_2t", float("nan"))
+            errs = [r["err_uts"], r["err_modulus"], b if np.isfinite(b) else r["err_broken"]]
             r["err_max"] = 1.0 if np.any(np.isnan(errs)) else float(max(errs))
         plot(rows, Path(a.replot).with_suffix(""))
         Path(a.replot).write_text(json.dumps(rows, indent=1))
@@ -123,7 +137,7 @@ def main(argv=None):
     print(f"sample {a.sample}: {sample.n_particles} DE, {sample.n_bonds} bonds; "
           f"{os.cpu_count()} cores, shared machine (wall times are upper bounds)", flush=True)
     hdr = (f"{'rate':>7} {'family':10} {'setting':>12} {'steps':>7} {'run s':>8} {'UTS MPa':>8} "
-           f"{'E GPa':>7} {'broken':>7} {'err UTS':>8} {'err E':>8} {'err brk':>8}")
+           f"{'E GPa':>7} {'broken':>7} {'err UTS':>8} {'err E':>8} {'err brk':>8} {'brk@2tU':>8}")
     print(hdr, flush=True)
     for rate in a.rates:
         ref = run(sample, rate, fraction=min(a.fractions))
@@ -152,11 +166,12 @@ def main(argv=None):
                 print(f"{rate:7.0e} {r['family']:10} {r['setting']:>12} {r['n_steps']:7d} "
                       f"{r['run_s']:8.2f} {r['uts'] / 1e6:8.2f} {r['modulus'] / 1e9:7.1f} "
                       f"{r['broken']:7.4f} {r['err_uts']:8.1e} {r['err_modulus']:8.1e} "
-                      f"{r['err_broken']:8.1e}", flush=True)
+                      f"{r['err_broken']:8.1e} {r['err_broken_2t']:8.1e}", flush=True)
         front = pareto([r for r in rows if r["rate"] == rate and r["family"] != "resolution"])
         print("  Pareto front (run s, max error): " + ", ".join(
             f"{r['family']} {r['setting']} ({r['run_s']:.2f} s, {r['err_max']:.1e})" for r in front),
             flush=True)
+    rows = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]
     Path(f"{out}.json").write_text(json.dumps(rows, indent=1))
     plot(rows, out)
     print("reproduce: python bench/time_vs_error.py " + " ".join(sys.argv[1:] if argv is None else argv))
