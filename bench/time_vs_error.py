@@ -153,8 +153,9 @@ def main(argv=None):
         if coarse and rate in a.resolution_rates:  # against the finest r̄, default Δt
             given = next(r for r in rows if r["rate"] == rate and r["family"] == "dt"
                          and r["setting"] == "0.15")
-            given = {k: v for k, v in given.items()
-                     if not k.startswith("err") and k not in ("rate", "family", "setting")}
+            given = {k: v for k, v in given.items()  # the run, without its errors
+                     if not k.startswith("err") and k not in ("rate", "family", "setting",
+                                                              "broken_2t")}
             res = {sample.mean_radius: given}
             res.update({rad: run(smp, rate) for rad, smp in coarse.items()})
             finest = res[min(res)]
