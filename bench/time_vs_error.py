@@ -17,7 +17,8 @@ float64, the automatic record stride, the sample as given): Δt fraction 0.05–
 float32 (displacement form), record stride ×4 and ×16, and the resolution (mean DE
 radius r̄ at fixed box and pore sizes: dense + carve_pores with the embedded sample's
 populations). Each run is a quasistatic-protocol tensile test with breaking; its errors
-in UTS, apparent modulus and broken-beam ratio are taken against the finest run of its
+in UTS, apparent modulus and broken-beam ratio (final, and at twice the reference's
+time of the UTS — the one the fronts use) are taken against the finest run of its
 family (Δt = 0.05 Δt_c, float64, stride as given; for resolution: the finest r̄, whose
 result differs by the discretisation itself). Prints a table, writes JSON and one
 Pareto plot per rate (run time vs max relative error) under --out.
