@@ -148,16 +148,13 @@ def main(argv=None):
                  for f in a.float32]
         todo += [("stride", f"x{m}", dict(stride_mult=m, base_stride=base_stride))
                  for m in a.strides]
+        runs = {}  # (family, setting) -> the run itself, before its errors are merged in
         for family, setting, kw in todo:
             r = ref if (family == "dt" and kw["fraction"] == min(a.fractions)) else run(sample, rate, **kw)
+            runs[family, setting] = r
             rows.append(dict(rate=rate, family=family, setting=setting, **r, **errors(r, ref)))
         if coarse and rate in a.resolution_rates:  # against the finest r̄, default Δt
-            given = next(r for r in rows if r["rate"] == rate and r["family"] == "dt"
-                         and r["setting"] == "0.15")
-            given = {k: v for k, v in given.items()  # the run, without its errors
-                     if not k.startswith("err") and k not in ("rate", "family", "setting",
-                                                              "broken_2t")}
-            res = {sample.mean_radius: given}
+            res = {sample.mean_radius: runs["dt", "0.15"]}
             res.update({rad: run(smp, rate) for rad, smp in coarse.items()})
             finest = res[min(res)]
             for rad, r in sorted(res.items(), reverse=True):
