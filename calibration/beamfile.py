@@ -14,7 +14,7 @@ import math
 from pathlib import Path
 
 from jaxdem.io import atomic_path
-from jaxdem.state import BeamParams
+from jaxdem.engine.state import BeamParams
 
 FORMAT, VERSION = "jaxdem-calibration", 1
 BEAM_KEYS = ("beam_young", "beam_poisson", "beam_radius_ratio", "beam_strength")

@@ -36,9 +36,10 @@ import optax
 import scipy.optimize as so
 
 from calibration.objectives import StaticModel
-from jaxdem import tensile
+from jaxdem import defaults
+from jaxdem.engine.state import BeamParams
 from jaxdem.sample.base import Sample
-from jaxdem.state import BeamParams
+from jaxdem.tensile import run as tensile
 
 METHODS = ("gradient", "derivative-free")
 RADIUS_RATIO_RANGE = (0.05, 1.0)  # λ searched for a Poisson target
@@ -63,7 +64,7 @@ class StrengthProtocol:
     """How σ_f is measured: UTS of `jaxdem.tensile.tensile_test` with these arguments.
 
     strain_rate None: rate_fraction × the equilibrium limit σ_f/(n L_x sqrt(ρ E)) of
-    DESIGN §3 at the targets (0.25: the embedded sample's UTS is the same to 0.05 % from
+    docs/model.md §5 at the targets (0.25: the embedded sample's UTS is the same to 0.05 % from
     0.25 to 0.5 of the limit and 2.8 % higher at 0.9). max_strain = overshoot × the
     surrogate's failure strain (the run must pass the peak; it is extended if not).
     """
@@ -80,7 +81,7 @@ class StrengthProtocol:
             return float(self.strain_rate)
         lx = float(sample.extent()[0])
         rho = sample.de_density * sample.de_volume.sum() / sample.volume
-        limit = targets.strength / (tensile.EQUILIBRIUM_TRANSITS * lx * math.sqrt(rho * targets.young))
+        limit = targets.strength / (defaults.EQUILIBRIUM_TRANSITS * lx * math.sqrt(rho * targets.young))
         return float(f"{self.rate_fraction * limit:.3g}")
 
     def run(self, sample: Sample, beam: BeamParams, rate: float, failure_strain: float):

@@ -1,9 +1,10 @@
 """E from the dynamic tensile test, differentiable: `jax.grad` through the Verlet scan.
 
-The run is the engine's own pure `jaxdem.integrate.step` (no breaking) under the
+The run is the engine's own chunk (`jaxdem.engine.driver.chunk`, the JAX backend, no
+breaking) under the
 quasistatic protocol: initial velocity V_max × the static field per unit boundary
 displacement, X_max at V_max from t = 0, for `strain`/ε̇ of simulated time. E is the
-least-squares slope of σ̄ against ε over the records (as `jaxdem.measure`).
+least-squares slope of σ̄ against ε over the records (as `jaxdem.tensile.analysis`).
 
 Held fixed (not differentiated): Δt (from the reference beam, so the step count does not
 change with the parameters) and the initial velocity field (computed at the reference λ).
@@ -23,12 +24,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxdem import integrate, stability, statics, tensile
+from jaxdem import defaults
+from jaxdem.engine import driver
+from jaxdem.engine.beam import coefficients
+from jaxdem.engine.state import BeamParams, Params, make_geometry, rest_state
+from jaxdem.engine.step import refresh_forces
 from jaxdem.sample.base import Sample
-from jaxdem.state import BeamParams, Params, make_geometry, rest_state
+from jaxdem.statics import stability
+from jaxdem.tensile import run as tensile, static as statics
+from jaxdem.tensile.loading import make_boundary
 from jaxdem.units import Units
 
-CHECKPOINTS = ("none", "step", "record")
+CHECKPOINTS = driver.CHECKPOINTS
 
 
 @dataclasses.dataclass
@@ -46,7 +53,7 @@ class DynamicModulus:
 
 
 def dynamic_modulus(sample: Sample, *, beam: BeamParams = BeamParams(), strain: float = 2e-4,
-                    strain_rate: float = 1e6, dt_fraction: float = stability.DEFAULT_DT_FRACTION,
+                    strain_rate: float = 1e6, dt_fraction: float = defaults.DT_FRACTION,
                     stride: int = 8, n_steps: int | None = None,
                     checkpoint: str = "record") -> DynamicModulus:
     """Build the differentiable dynamic-modulus objective of `sample` (see module doc).
@@ -65,39 +72,24 @@ def dynamic_modulus(sample: Sample, *, beam: BeamParams = BeamParams(), strain: 
         n_steps = math.ceil(strain / strain_rate / dt)
     records = max(3, math.ceil(n_steps / stride))
     units = Units.for_sample(sample.mean_radius, sample.de_density)
-    cfg = integrate.Config(units=units, stride=stride, records=records, breaking=False,
-                           energies=False)
+    cfg = driver.Config(units=units, stride=stride, records=records, breaking=False,
+                        energies=False, backend="jax", checkpoint=checkpoint)
     geo = make_geometry(sample, units, cfg.dtype)
+    boundary = driver.as_boundary(make_boundary(sample, units, v_max=v_max, ramp_time=0.0))
     v0, w0 = tensile.initial_velocity("quasistatic", sample, units, v_max,
                                       statics.tensile(sample, young, lam))
     state0 = dataclasses.replace(rest_state(geo, cfg.dtype), v=jnp.asarray(v0), omega=jnp.asarray(w0))
     eps = strain_rate * dt * stride * np.arange(1, records + 1)
     de = jnp.asarray(eps - eps.mean())
-    xmin, xmax = geo.xmin, geo.xmax
-    p_unit = units.pressure
+    n_bonds0 = jnp.asarray(geo.n_bonds, cfg.dtype)
 
     def fn(log_params):
         b = BeamParams(young=jnp.exp(log_params[0]), poisson=beam.poisson,
                        radius_ratio=jnp.exp(log_params[1]), strength=beam.strength)
-        params = Params(beam=b, de_density=rho_de, dt=dt, v_max=v_max, ramp_time=0.0)
-        coef = integrate.coefficients(params, geo, units, cfg.dtype)
-        s = integrate.refresh_forces(state0, geo, coef, cfg)
-
-        def advance(s, _):
-            return integrate.step(s, geo, coef, cfg), None
-
-        if checkpoint == "step":
-            advance = jax.checkpoint(advance)
-
-        def record(s, _):
-            s, _ = jax.lax.scan(advance, s, None, length=stride)
-            s_min = jnp.sum(jnp.where(xmin, s.f[:, 0], 0.0))
-            s_max = -jnp.sum(jnp.where(xmax, s.f[:, 0], 0.0))
-            return s, 0.5 * (s_min + s_max) / geo.s0 * p_unit
-
-        if checkpoint == "record":
-            record = jax.checkpoint(record)
-        _, sig = jax.lax.scan(record, s, None, length=records)
+        params = Params(beam=b, de_density=rho_de, dt=dt)
+        s = refresh_forces(state0, geo, coefficients(params, geo, units, cfg.dtype), cfg)
+        _, hist = driver.chunk(s, geo, params, boundary, n_bonds0, cfg)
+        sig = hist["stress"]
         return jnp.sum(de * (sig - sig.mean())) / jnp.sum(de * de)
 
     return DynamicModulus(fn=fn, n_steps=records * stride, stride=stride, dt=dt, strain=eps)

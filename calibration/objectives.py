@@ -10,11 +10,11 @@ as functions of the beam parameters (E_B, λ = R_B/r̄, σ_B^f).
    (σ̄ the boundary stress, σ_eq the Rankine stress of bond b, both for the imposed unit
    strain). σ_1 is the macroscopic stress at the first bond failure: the analytic
    first-failure strength. One factorisation and one solve give the values; a gradient
-   is one more solve (reverse: adjoint; forward: one per parameter) — `jaxdem.statics`
+   is one more solve (reverse: adjoint; forward: one per parameter) — `jaxdem.tensile.static`
    is the non-differentiable twin it is tested against.
 
 2. `dynamic_modulus` — E from the dynamic tensile test: `jax.grad` through the
-   velocity-Verlet `lax.scan` of the engine (`jaxdem.integrate.step`), no breaking, with
+   velocity-Verlet `lax.scan` of the engine (`jaxdem.engine.driver.chunk`), no breaking, with
    `jax.checkpoint` on each record so that reverse mode stores one carry per record plus
    one record's residuals (see docs/calibration.md for the measured memory).
 
@@ -33,47 +33,51 @@ import jax.numpy as jnp
 import numpy as np
 
 from calibration import sparse
-from jaxdem import statics
-from jaxdem.sample.base import Sample
-from jaxdem.state import BeamParams, boundary_groups
+from jaxdem import dims
+from jaxdem.engine.beam import equivalent_stress, section
+from jaxdem.engine.state import BeamParams
+from jaxdem.sample.base import Sample, faces
+from jaxdem.statics import linear as statics
+from jaxdem.tensile.loading import section_area
+from jaxdem.tensile.record import face_stresses
+from jaxdem.tensile.static import constraints
 
 
 # --- 1. statics with implicit differentiation ---------------------------------------
 
 class StaticModel:
     """Differentiable linear statics of `sample` under the tensile-test boundary
-    conditions (DESIGN §3). Host precomputation happens once here; `response` is pure JAX.
+    conditions (docs/model.md §5). Host precomputation happens once here; `response` is pure JAX.
     """
 
-    def __init__(self, sample: Sample):
+    def __init__(self, sample: Sample, axis: int = 0):
         self.sample = sample
+        d = dims.of(sample.dim)
+        k = d.DOFS
         rbar = sample.mean_radius
         x0, pairs, n = sample.position / rbar, sample.pairs, sample.n_particles
         d0 = x0[pairs[:, 1]] - x0[pairs[:, 0]]
         L0 = np.linalg.norm(d0, axis=1)
         d0j, L0j = jnp.asarray(d0), jnp.asarray(L0)
-        self._ka = np.asarray(statics._local_stiffness(d0j, L0j, 1.0, 0.0))  # (M, 6, 6)
-        self._kb = np.asarray(statics._local_stiffness(d0j, L0j, 0.0, 1.0))
+        self._ka = np.asarray(statics.local_stiffness(d0j, L0j, 1.0, 0.0))  # (M, 2k, 2k)
+        self._kb = np.asarray(statics.local_stiffness(d0j, L0j, 0.0, 1.0))
         self._e0 = d0 / L0[:, None]
-        dofs = np.concatenate([3 * pairs[:, :1] + np.arange(3), 3 * pairs[:, 1:] + np.arange(3)], axis=1)
-        self._dofs = dofs
-        g = boundary_groups(sample)
-        self._groups = g
-        fix_x = g["xmin"] | g["xmax"]
-        fixed = np.zeros(3 * n, bool)
-        fixed[3 * np.flatnonzero(fix_x)] = True
-        fixed[statics._pins(sample, fix_x)] = True
-        free = np.flatnonzero(~fixed)
+        dofs = statics.element_dofs(sample)
+        self._dofs, self._k, self._dim, self.axis = dofs, k, d.DIM, axis
+        self._faces = faces(sample, axis)
+        tr = (axis + 1) % sample.dim
+        self._tr, self._tr_faces = tr, faces(sample, tr)
         ext = sample.extent() / rbar
-        self.lx, self.ly = float(ext[0]), float(ext[1])
-        self.s0 = sample.thickness / rbar * self.ly
-        uc = np.zeros(3 * n)
-        uc[3 * np.flatnonzero(g["xmax"])] = self.lx  # unit strain: u_x = ε L_x, ε = 1
+        self.length, self.width = float(ext[axis]), float(ext[tr])
+        self.s0 = section_area(sample, axis) / rbar**2
+        fixed, uc = constraints(sample, axis, self.length)  # unit strain: u = ε L, ε = 1
+        free = np.flatnonzero(~fixed)
         self._uc = uc
+        width = dofs.shape[1]
         # COO pattern of every local entry, then the unique entries of K_ff
-        rows = np.repeat(dofs, 6, axis=1).ravel()
-        cols = np.tile(dofs, (1, 6)).ravel()
-        slot = -np.ones(3 * n, np.int64)
+        rows = np.repeat(dofs, width, axis=1).ravel()
+        cols = np.tile(dofs, (1, width)).ravel()
+        slot = -np.ones(k * n, np.int64)
         slot[free] = np.arange(free.size)
         ff = (slot[rows] >= 0) & (slot[cols] >= 0)
         fc = (slot[rows] >= 0) & fixed[cols] & (uc[cols] != 0)
@@ -86,8 +90,7 @@ class StaticModel:
         self._jit = jax.jit(self.response)
 
     def _values(self, radius_ratio):
-        A = jnp.pi * radius_ratio**2
-        I = 0.25 * jnp.pi * radius_ratio**4
+        _, A, I = section(radius_ratio, 1.0)  # lengths in r̄
         return A * jnp.asarray(self._ka) + I * jnp.asarray(self._kb), A, I  # (M, 6, 6)
 
     def response(self, young, radius_ratio) -> dict:
@@ -104,15 +107,16 @@ class StaticModel:
         kq = jnp.einsum("mab,mb->ma", k, q)  # K_local q = −(linear end loads)
         rows = jnp.asarray(self._dofs.ravel())
         f = -jax.ops.segment_sum(kq.ravel(), rows, num_segments=u.size)  # loads on the DEs
-        g = self._groups
-        s_min = jnp.sum(f[3 * np.flatnonzero(g["xmin"])]) / self.s0
-        s_max = -jnp.sum(f[3 * np.flatnonzero(g["xmax"])]) / self.s0
+        nd, dim = self._k, self._dim
+        low, high = self._faces
+        s_min, s_max = face_stresses(f[self.axis::nd], low, high, self.s0)
         ratio = 0.5 * (s_min + s_max)  # E / E_B
-        uy = u[1::3]
-        ey = (jnp.mean(uy[np.flatnonzero(g["ymax"])]) - jnp.mean(uy[np.flatnonzero(g["ymin"])])) / self.ly
-        N = jnp.sum(kq[:, 3:5] * jnp.asarray(self._e0), axis=1)
-        M = jnp.maximum(jnp.abs(kq[:, 2]), jnp.abs(kq[:, 5]))
-        s_eq = jnp.maximum(N / A + M * radius_ratio / I, 0.0)  # σ_eq / E_B per unit strain
+        ut = u[self._tr::nd]
+        t_low, t_high = self._tr_faces
+        ey = (jnp.mean(ut[np.flatnonzero(t_high)]) - jnp.mean(ut[np.flatnonzero(t_low)])) / self.width
+        N = jnp.sum(kq[:, nd:nd + dim] * jnp.asarray(self._e0), axis=1)
+        M = jnp.maximum(jnp.abs(kq[:, dim]), jnp.abs(kq[:, nd + dim]))  # the two end moments (2D)
+        s_eq = equivalent_stress(N, M, A, I, radius_ratio)  # σ_eq / E_B per unit strain
         return dict(young=young * ratio, poisson=-ey, strength_ratio=ratio / jnp.max(s_eq))
 
     def evaluate(self, young, radius_ratio) -> dict:

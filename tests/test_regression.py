@@ -14,10 +14,10 @@ import pytest
 
 import jaxdem  # noqa: F401  (x64)
 from calibration.driver import Targets, calibrate
-from jaxdem import batch, defaults, io, native, sample as samples, stability, statics, tensile
-import importlib
-
-sw = importlib.import_module("jaxdem.sweep")
+from jaxdem import defaults, io, sample as samples
+from jaxdem.engine import native
+from jaxdem.statics import stability
+from jaxdem.tensile import batch, run as tensile, static as statics, sweeps as sw
 REF = json.loads((Path(__file__).parent / "data" / "regression.json").read_text())
 RTOL = 1e-10
 needs_native = pytest.mark.skipif(not native.available(), reason="no C++ compiler: native backend unavailable")
@@ -32,36 +32,40 @@ def test_static_moduli_and_time_step(name):
     s = _sample(name)
     st = statics.moduli(s)
     ref = REF[f"static_{name}"]
-    for key in ("young", "poisson", "stress_xmin", "stress_xmax"):
-        assert getattr(st, key) == pytest.approx(ref[key], rel=RTOL), key
+    for key, old in (("young", "young"), ("poisson", "poisson"), ("stress_min", "stress_xmin"),
+                     ("stress_max", "stress_xmax")):
+        assert getattr(st, key) == pytest.approx(ref[old], rel=RTOL), key
     ref = REF[f"stability_{name}"]
     assert stability.critical_dt(s, 2865e9, 0.3, s.de_density) == pytest.approx(ref["dt_critical"], rel=RTOL)
     assert stability.stability_limit(s, 2865e9, 0.3, s.de_density) == pytest.approx(ref["limit"], rel=RTOL)
 
 
-def _sweep_uts(reduction):
+def _sweep_uts(backend):
     porous = _sample("porous")
     members = [batch.prepare(porous, strain_rate=r, protocol="heterogeneous", label="porous")
                for r in sw.DEFAULT_RATES]
     uts = [None] * len(members)
     for idx in sw.group(members, 3.0, 16):
-        res, _ = batch.run([members[i] for i in idx], reduction=reduction, stop="vanished")
+        res, _ = batch.run([members[i] for i in idx], backend=backend, stop="vanished")
         for i, r in zip(idx, res):
             uts[i] = r.scalars["uts"]
     return uts
 
 
-@pytest.mark.parametrize("backend", [pytest.param("native", marks=needs_native), "table"])
-def test_embedded_sweep_uts(backend):
-    ref = REF[f"sweep_{backend}"]
+# "table" in the file: the JAX backend's table reduction, before the backend switch
+@pytest.mark.parametrize("backend,ref", [pytest.param("native", "native", marks=needs_native),
+                                         ("jax", "table")])
+def test_embedded_sweep_uts(backend, ref):
+    ref = REF[f"sweep_{ref}"]
     np.testing.assert_allclose(_sweep_uts(backend), ref["uts"], rtol=RTOL)
 
 
-@pytest.mark.parametrize("backend", [pytest.param("native", marks=needs_native), "table"])
-def test_single_run(backend):
+@pytest.mark.parametrize("backend,ref", [pytest.param("native", "native", marks=needs_native),
+                                         ("jax", "table")])
+def test_single_run(backend, ref):
     r = tensile.tensile_test(_sample("dense"), strain_rate=1e7, protocol="quasistatic",
-                             reduction=backend)
-    ref = REF[f"run_{backend}"]
+                             backend=backend)
+    ref = REF[f"run_{ref}"]
     s = r.scalars
     for key in ("uts", "apparent_modulus", "broken_ratio", "strain_at_uts"):
         assert s[key] == pytest.approx(ref[key], rel=RTOL), key

@@ -1,6 +1,6 @@
 """The `Sample`: reference geometry of a bonded packing (host side, numpy, SI units).
 
-A sample is what a sample file holds (DESIGN.md §4): DE centres and radii, the bond
+A sample is what a sample file holds (docs/model.md §7): DE centres and radii, the bond
 pairs (i < j), the box `length`, the slab `thickness` t = 2 r̄ of the dense sample and the
 DE density ρ_DE. Pores (centres, radii) are kept when present. Everything is validated on
 construction, so no engine code ever sees a malformed sample.
@@ -24,7 +24,9 @@ class Sample:
     position: (N, dim) DE centres [m]; radius: (N,) [m]; pairs: (M, 2) int64 bond ends,
     i < j; length: (dim,) box size of the (dense) sample [m]; thickness: slab thickness
     t [m] (2D); de_density: ρ_DE [kg/m³]; material_density: the macroscopic density ρ of
-    the dense material ρ_DE was derived from [kg/m³] (None when unknown).
+    the dense material ρ_DE was derived from [kg/m³] (None when unknown); mean_radius:
+    r̄ of the dense sample [m] (None: t/2 in 2D, where t = 2 r̄ by definition; a 3D sample
+    must give it).
     """
 
     position: np.ndarray
@@ -36,6 +38,7 @@ class Sample:
     material_density: float | None = None
     pore_center: np.ndarray | None = None
     pore_radius: np.ndarray | None = None
+    mean_radius: float | None = None
 
     def __post_init__(self):
         pos = np.asarray(self.position, dtype=np.float64)
@@ -59,6 +62,10 @@ class Sample:
         if self.pore_center is not None:
             object.__setattr__(self, "pore_center", np.asarray(self.pore_center, np.float64).reshape(-1, self.dim))
             object.__setattr__(self, "pore_radius", np.asarray(self.pore_radius, np.float64).reshape(-1))
+        if self.mean_radius is None and self.position.ndim == 2 and self.position.shape[1] == 2:
+            object.__setattr__(self, "mean_radius", 0.5 * float(self.thickness))
+        elif self.mean_radius is not None:
+            object.__setattr__(self, "mean_radius", float(self.mean_radius))
         validate(self)
 
     @property
@@ -72,11 +79,6 @@ class Sample:
     @property
     def n_bonds(self) -> int:
         return int(self.pairs.shape[0])
-
-    @property
-    def mean_radius(self) -> float:
-        """r̄ of the dense sample, t/2 (DESIGN §2: t = 2 r̄) [m]."""
-        return 0.5 * self.thickness
 
     @property
     def volume(self) -> float:
@@ -102,7 +104,7 @@ class Sample:
         return 1.0 - self.density / self.material_density
 
     def extent(self) -> np.ndarray:
-        """Extent from the particles, max(x0 + r) − min(x0 − r) per axis [m] (DESIGN §3)."""
+        """Extent from the particles, max(x0 + r) − min(x0 − r) per axis [m] (docs/model.md §5)."""
         r = self.radius[:, None]
         return (self.position + r).max(0) - (self.position - r).min(0)
 
@@ -135,7 +137,9 @@ def validate(s: Sample) -> None:
         _fail(f"attribute 'length' must have {pos.shape[1]} entries, got shape {s.length.shape}")
     if not np.all(np.isfinite(s.length)) or np.any(s.length <= 0):
         _fail(f"attribute 'length' must be positive and finite, got {s.length.tolist()}")
-    for name in ("thickness", "de_density"):
+    if s.mean_radius is None:
+        _fail(f"a {pos.shape[1]}D sample must give its mean radius (mean_radius)")
+    for name in ("thickness", "de_density", "mean_radius"):
         v = getattr(s, name)
         if not np.isfinite(v) or v <= 0:
             _fail(f"attribute '{name}' must be positive and finite, got {v!r}")
@@ -169,6 +173,30 @@ def validate(s: Sample) -> None:
             _fail("pores/center and pores/radius must have the same number of rows")
         if not (np.all(np.isfinite(pc)) and np.all(np.isfinite(pr)) and np.all(pr > 0)):
             _fail("pores/center and pores/radius must be finite with positive radii")
+
+
+AXES = "xyz"
+
+
+def axis_index(axis) -> int:
+    """0, 1, 2 for "x", "y", "z" (or the index itself)."""
+    if isinstance(axis, str):
+        if axis not in AXES:
+            raise ValueError(f"unknown axis {axis!r}; choose x, y or z")
+        return AXES.index(axis)
+    return int(axis)
+
+
+def faces(sample: Sample, axis) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) face masks along `axis`: the DEs within r̄ of the extreme DE edge,
+    x0 − r ≤ min(x0 − r) + r̄ and x0 + r ≥ max(x0 + r) − r̄ (docs/model.md §5)."""
+    a = axis_index(axis)
+    if not 0 <= a < sample.dim:
+        raise ValueError(f"axis {AXES[a] if a < 3 else a} does not exist in a {sample.dim}D sample")
+    lo = sample.position[:, a] - sample.radius
+    hi = sample.position[:, a] + sample.radius
+    rbar = sample.mean_radius
+    return lo <= lo.min() + rbar, hi >= hi.max() - rbar
 
 
 def fingerprint(s: Sample) -> str:

@@ -1,6 +1,6 @@
 """Figures of runs and sweeps, after the study's Figs. 7–10, 12, 13 and 15 (matplotlib).
 
-Inputs are plain records, as `jaxdem.sweep.read_sweep` returns them (`{"attrs",
+Inputs are plain records, as `jaxdem.tensile.sweeps.read_sweep` returns them (`{"attrs",
 "history", "snapshots", "fragments"}`) or `jaxdem.io.read_run` gives them, and the sweep's
 tidy table rows — so the figures redraw from files without rerunning anything.
 
@@ -16,6 +16,8 @@ tidy table rows — so the figures redraw from files without rerunning anything.
 from __future__ import annotations
 
 import numpy as np
+
+from jaxdem.tensile.kimberley import kimberley, normalised_rate
 
 MPA = 1e6
 
@@ -53,8 +55,8 @@ def stress_strain(runs: list[dict], ax=None, sides: bool = True, label_key="stra
         lab = f"{float(lab):.0e} 1/s" if label_key == "strain_rate" else str(lab)
         ax.plot(eps, h["stress"] / MPA, color=c, lw=1.4, label=lab)
         if sides:
-            ax.plot(eps, h["stress_xmin"] / MPA, color=c, lw=0.8, ls=":")
-            ax.plot(eps, h["stress_xmax"] / MPA, color=c, lw=0.8, ls="--")
+            ax.plot(eps, h["stress_min"] / MPA, color=c, lw=0.8, ls=":")
+            ax.plot(eps, h["stress_max"] / MPA, color=c, lw=0.8, ls="--")
     ax.axhline(0, color="0.7", lw=0.5)
     ax.set_xlabel("strain ε [10⁻³]")
     ax.set_ylabel("stress [MPa]  (σ̄ solid, σ_Xmin dotted, σ_Xmax dashed)")
@@ -64,7 +66,6 @@ def stress_strain(runs: list[dict], ax=None, sides: bool = True, label_key="stra
 
 def uts_rate(rows: list[dict], fits: dict | None = None, ax=None, by: str = "protocol"):
     """UTS against strain rate, one marker set per `by` value, Kimberley fits (Figs. 8, 13)."""
-    from jaxdem.kimberley import kimberley
     ax = _ax(ax)
     groups: dict = {}
     for r in rows:
@@ -120,7 +121,6 @@ def broken_rate(rows: list[dict], ax=None):
 
 def collapse(rows: list[dict], fit=None, ax=None):
     """UTS against the normalised rate ε̇ √(ρ/ρ*) √(E/E*) (Fig. 15)."""
-    from jaxdem.kimberley import kimberley, normalised_rate
     ax = _ax(ax)
     rho = np.array([r["density"] for r in rows], float)
     E = np.array([r["static_young"] for r in rows], float)

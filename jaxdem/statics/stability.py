@@ -1,7 +1,7 @@
 """Time step: the critical Δt_c of eq. 8 and the refusal of unstable fractions.
 
 Δt_c = min( sqrt(min m / max(E A/L0)), sqrt(min m / max(12 E I/L0³)),
-            sqrt(min J / max(4 E I/L0)) )   (DESIGN §2), Δt = c · Δt_c.
+            sqrt(min J / max(4 E I/L0)) )   (docs/model.md §4), Δt = c · Δt_c.
 Eq. 8 is only an estimate (for a triangular lattice at λ = 0.3 the true limit is
 ≈ 0.8 Δt_c), so a fraction is checked against the exact explicit limit 2/ω_max of the
 linearised lattice as well, and refused (with both numbers) beyond 0.95 of it: at
@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from jaxdem import defaults
+from jaxdem.engine.beam import section
 from jaxdem.sample.base import Sample, bond_lengths, fingerprint
+from jaxdem.statics.linear import max_frequency
 
-DEFAULT_DT_FRACTION = 0.15
-LIMIT_MARGIN = 0.95  # finite-amplitude motion went unstable 2 % below 2/ω_max (docs/stability.md)
+LIMIT_MARGIN = defaults.LIMIT_MARGIN  # finite-amplitude motion went unstable 2 % below 2/ω_max
 
 
 class TimeStepError(ValueError):
@@ -24,11 +26,10 @@ class TimeStepError(ValueError):
 
 def critical_dt(sample: Sample, young: float, radius_ratio: float, de_density: float) -> float:
     """Δt_c of eq. 8 [s]."""
-    rb = radius_ratio * sample.mean_radius
-    A, I = np.pi * rb**2, 0.25 * np.pi * rb**4
+    _, A, I = (float(x) for x in section(radius_ratio, sample.mean_radius))
     L0 = bond_lengths(sample)
     m = de_density * sample.de_volume
-    J = 0.4 * m * sample.radius**2
+    J = defaults.INERTIA_FACTOR * m * sample.radius**2
     return float(min(np.sqrt(m.min() / np.max(young * A / L0)),
                      np.sqrt(m.min() / np.max(12 * young * I / L0**3)),
                      np.sqrt(J.min() / np.max(4 * young * I / L0))))
@@ -49,7 +50,6 @@ _OMEGA_CACHE: dict = {}
 def stability_limit(sample: Sample, young: float, radius_ratio: float, de_density: float) -> float:
     """Exact explicit limit 2/ω_max [s] of the linearised free lattice (cached: ω_max
     scales as sqrt(E_B/ρ_DE) for a given geometry and λ)."""
-    from jaxdem.statics import max_frequency
     key = (fingerprint(sample), float(radius_ratio))
     if key not in _OMEGA_CACHE:
         _OMEGA_CACHE[key] = max_frequency(sample, 1.0, radius_ratio, 1.0)
@@ -57,7 +57,7 @@ def stability_limit(sample: Sample, young: float, radius_ratio: float, de_densit
 
 
 def time_step(sample: Sample, young: float, radius_ratio: float, de_density: float,
-              fraction: float = DEFAULT_DT_FRACTION) -> tuple[float, float]:
+              fraction: float = defaults.DT_FRACTION) -> tuple[float, float]:
     """(Δt, Δt_c) [s] for `fraction` of Δt_c; refuses fractions beyond the stability limit."""
     check_fraction(fraction)
     dtc = critical_dt(sample, young, radius_ratio, de_density)

@@ -7,81 +7,24 @@ object on the last line of stdout. Every value a run used is recorded in its run
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from jaxdem import defaults
-
-
-class CLIError(Exception):
-    """A usage problem reported as one line."""
-
-
-def _jsonable(v):
-    if isinstance(v, (np.floating, float)):
-        v = float(v)
-        return v if math.isfinite(v) else None
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v
-
-
-def emit_json(obj: dict) -> None:
-    print(json.dumps({k: _jsonable(v) for k, v in obj.items()}))
-
-
-def load_sample(path):
-    from jaxdem import io
-    return io.read_sample(path if path else defaults.sample_path("dense"))
-
-
-def add_beam_args(p, strength=True, poisson=True):
-    b = defaults.BEAM
-    p.add_argument("--beam-young", type=float, default=b.young, metavar="PA",
-                   help=f"beam Young's modulus E_B [Pa] (default {b.young:g}, Table 2)")
-    if poisson:
-        p.add_argument("--beam-poisson", type=float, default=b.poisson, metavar="NU",
-                       help=f"beam Poisson ratio ν_B (default {b.poisson:g})")
-    p.add_argument("--beam-radius-ratio", type=float, default=b.radius_ratio, metavar="R",
-                   help=f"beam radius ratio λ = R_B/r̄ (default {b.radius_ratio:g})")
-    if strength:
-        p.add_argument("--beam-strength", type=float, default=b.strength, metavar="PA",
-                       help=f"beam failure stress σ_B^f [Pa] (default {b.strength:g})")
-    p.add_argument("--beam", metavar="CALIB.json",
-                   help="beam parameters from a calibration file (`jaxdem calibrate --out`); "
-                        "explicit --beam-* flags override it")
-
-
-BEAM_FIELDS = ("young", "poisson", "radius_ratio", "strength")
-
-
-def beam_from_args(args):
-    """Beam parameters: the flags, where `--beam FILE` (a calibration result) supplies
-    every value not given explicitly on the command line."""
-    from jaxdem.state import BeamParams
-    values = {f: getattr(args, f"beam_{f}", getattr(defaults.BEAM, f)) for f in BEAM_FIELDS}
-    path = getattr(args, "beam", None)
-    if path:
-        from calibration.beamfile import load_beam
-        calibrated = load_beam(path)
-        argv = getattr(args, "argv", ())
-        for f in BEAM_FIELDS:
-            flag = "--beam-" + f.replace("_", "-")
-            if not any(a == flag or a.startswith(flag + "=") for a in argv):
-                values[f] = getattr(calibrated, f)
-    return BeamParams(**values)
+import calibration.cli
+from jaxdem import __version__, defaults
+from jaxdem.cli import generate, sweep
+from jaxdem.cli.common import (CLIError, add_beam_args, add_engine_args, beam_from_args, emit_json,
+                               load_sample)
+from jaxdem.engine.driver import NonFiniteError
+from jaxdem.engine.native import NativeUnavailable
+from jaxdem.io import files as io
+from jaxdem.sample.base import SampleError
+from jaxdem.tensile import run as tensile, static as statics
 
 
 # --- static -------------------------------------------------------------------------
 
 def _static(args) -> int:
-    from jaxdem import statics
     sample = load_sample(args.sample)
     beam = beam_from_args(args)
     r = statics.moduli(sample, beam.young, beam.radius_ratio)
@@ -98,12 +41,11 @@ def _static(args) -> int:
 
 TENSILE_KEYS = ("strain_rate", "protocol", "beam", "beam_young", "beam_poisson", "beam_radius_ratio",
                 "beam_strength", "density", "no_breaking", "max_strain", "max_steps",
-                "max_time", "dt_fraction", "precision", "record_every", "ramp_time", "reduction",
-                "quiet")
+                "max_time", "dt_fraction", "precision", "record_every", "ramp_time", "axis",
+                "backend", "reduction", "quiet")
 
 
 def _tensile(args) -> int:
-    from jaxdem import io, tensile
     if args.out and Path(args.out).is_dir():
         raise CLIError(f"--out {args.out} is a directory")
     sample = load_sample(args.sample)
@@ -112,7 +54,7 @@ def _tensile(args) -> int:
         density=args.density, breaking=not args.no_breaking, max_strain=args.max_strain,
         max_steps=args.max_steps, max_time=args.max_time, dt_fraction=args.dt_fraction,
         precision=args.precision, record_every=args.record_every, ramp_time=args.ramp_time,
-        reduction=args.reduction, progress=not args.quiet)
+        axis=args.axis, backend=args.backend, reduction=args.reduction, progress=not args.quiet)
     s = res.scalars
     sample_path = args.sample or defaults.sample_path("dense")
     if args.out:
@@ -137,7 +79,8 @@ def _add_tensile(sub):
     p.add_argument("--strain-rate", type=float, default=1e6, metavar="R",
                    help="strain rate ε̇ [1/s] (default 1e6)")
     p.add_argument("--protocol", default="static",
-                   help="initial velocity field: static, linear, heterogeneous or quasistatic (default static)")
+                   help="initial velocity field: static (V0), linear (VL), heterogeneous (VH) or "
+                        "quasistatic (default static)")
     add_beam_args(p)
     p.add_argument("--density", type=float, default=None, metavar="KG_M3",
                    help="macroscopic density of the dense material [kg/m³] "
@@ -150,9 +93,9 @@ def _add_tensile(sub):
     p.add_argument("--dt-fraction", type=float, default=0.15, metavar="C",
                    help="Δt as a fraction of Δt_c (default 0.15; must stay below the stability limit)")
     p.add_argument("--precision", choices=("float64", "float32"), default="float64")
-    p.add_argument("--reduction", choices=("auto", "native", "table", "segment_sum"), default="auto",
-                   help="force pass: native = compiled CPU step, table / segment_sum = JAX "
-                        "(default auto: native where it builds, else table)")
+    p.add_argument("--axis", choices=("x", "y"), default=defaults.LOADING_AXIS,
+                   help=f"loading axis (default {defaults.LOADING_AXIS})")
+    add_engine_args(p)
     p.add_argument("--record-every", type=int, default=None, metavar="K",
                    help="steps per history record (default: about 2000 records)")
     p.add_argument("--ramp-time", type=float, default=None, metavar="S",
@@ -200,29 +143,24 @@ def apply_config(parser: argparse.ArgumentParser, sub: argparse.ArgumentParser, 
 
 
 def build_parser():
-    from jaxdem import __version__
     parser = argparse.ArgumentParser(prog="jaxdem", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"jaxdem {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     subs = {"static": _add_static(sub), "tensile": _add_tensile(sub)}
-    from jaxdem import cli_generate
-    cli_generate.add_generate_parser(sub)
+    generate.add_generate_parser(sub)
     plot = sub.add_parser("plot", help="figures")
     plot_sub = plot.add_subparsers(dest="what", required=True)
-    cli_generate.add_plot_sample_parser(plot_sub)
+    generate.add_plot_sample_parser(plot_sub)
     for module in REGISTER:
-        subs.update(__import__(module, fromlist=["register"]).register(sub, plot_sub) or {})
+        subs.update(module.register(sub, plot_sub) or {})
     return parser, subs
 
 
-# modules with `register(subparsers, plot_subparsers) -> {name: parser}` (later issues)
-REGISTER: list[str] = ["calibration.cli", "jaxdem.cli_sweep"]
+# modules with `register(subparsers, plot_subparsers) -> {name: parser}`
+REGISTER = [calibration.cli, sweep]
 
 
 def main(argv=None) -> int:
-    from jaxdem.integrate import NonFiniteError
-    from jaxdem.native import NativeUnavailable
-    from jaxdem.sample.base import SampleError
     argv = sys.argv[1:] if argv is None else argv
     parser, subs = build_parser()
     try:

@@ -1,7 +1,7 @@
-// The velocity-Verlet step of jaxdem.integrate.step (drift, beam forces with masked
-// breaking, table reduction, kick, X_min / X_max conditions) and the force pass alone, as
-// XLA FFI custom calls for the CPU. Same arithmetic as jaxdem.beam.bond_law and
-// jaxdem.forces (the polynomial atan2, the masks), with two changes that only move
+// The velocity-Verlet step of jaxdem.engine.step (drift, beam forces with masked
+// breaking, table reduction, kick, the boundary's prescribed DOFs) and the force pass alone, as
+// XLA FFI custom calls for the CPU. Same arithmetic as jaxdem.dims.two.bond_law and
+// jaxdem.engine.forces (the polynomial atan2, the masks), with two changes that only move
 // round-off: FMA contraction and one reciprocal shared by 1/L and 1/(L + L0).
 // Why it is faster than XLA's code for the same law: one pass over the bonds keeps each
 // bond's intermediates in registers and vectorises the law (XLA CPU materialises them
@@ -10,7 +10,7 @@
 // chunks over the caller and a small pool of spinning workers (class Pool); the chunks
 // change who computes an entry, never how, so results do not depend on the threads.
 //
-// Built at first use by jaxdem/native/__init__.py (g++ -O3 -march=native).
+// Built at first use by jaxdem/engine/native/__init__.py (g++ -O3 -march=native).
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -38,7 +38,7 @@ constexpr double kAtan[11] = {1.0, -0.3333333333332858, 0.19999999998882076,
                               -0.043504452574300106, 0.021163217481242648};
 
 template <typename T>
-inline T atan2_poly(T y, T x) {  // jaxdem.beam.atan2, branch-free
+inline T atan2_poly(T y, T x) {  // jaxdem.dims.two.atan2, branch-free
   const bool steep = std::fabs(y) > std::fabs(x);
   const T num = steep ? -x : y;
   const T den = steep ? y : x;
@@ -88,14 +88,16 @@ struct Args {
   // DE constants, and the outputs u, θ (written by drift, read by bonds), v, ω
   const T *u0 = nullptr, *th0 = nullptr, *v0 = nullptr, *w0 = nullptr, *f0 = nullptr,
           *tau0 = nullptr, *inv_m = nullptr, *inv_J = nullptr;
-  const bool *fix_x = nullptr, *xmax = nullptr;
+  const bool *fixed = nullptr, *moving = nullptr;  // the boundary's prescribed DEs
+  int64_t axis = 0;  // the prescribed translation component
   T dt = 0, U = 0, V = 0;
   T *u_out = nullptr, *th_out = nullptr, *v_out = nullptr, *w_out = nullptr;
   T* energy = nullptr;  // the energy pass only: U of every bond (M,), unmasked
 };
 
-// Half kick and drift of DEs [lo, hi) (integrate.step, same operation order): v½, ω½
-// are kept in v_out, w_out; u_x of X_min / X_max DEs is prescribed (0 / U).
+// Half kick and drift of DEs [lo, hi) (jaxdem.engine.step, same operation order): v½, ω½
+// are kept in v_out, w_out; the `axis` component of the fixed DEs is prescribed
+// (U on the moving ones, 0 on the others).
 template <typename T>
 void drift(const Args<T>& a, int64_t lo, int64_t hi) {
   const T h = T(0.5) * a.dt;
@@ -106,9 +108,10 @@ void drift(const Args<T>& a, int64_t lo, int64_t hi) {
     a.v_out[2 * p] = vx;
     a.v_out[2 * p + 1] = vy;
     a.w_out[p] = w;
-    const T ux = a.u0[2 * p] + a.dt * vx;
-    a.u_out[2 * p] = a.fix_x[p] ? (a.xmax[p] ? a.U : T(0)) : ux;
-    a.u_out[2 * p + 1] = a.u0[2 * p + 1] + a.dt * vy;
+    const T ux = a.u0[2 * p] + a.dt * vx, uy = a.u0[2 * p + 1] + a.dt * vy;
+    const T pu = a.moving[p] ? a.U : T(0);
+    a.u_out[2 * p] = (a.fixed[p] && a.axis == 0) ? pu : ux;
+    a.u_out[2 * p + 1] = (a.fixed[p] && a.axis == 1) ? pu : uy;
     a.th_out[p] = a.th0[p] + a.dt * w;
   }
 }
@@ -185,7 +188,7 @@ void bonds_impl(const Args<T>& a, int64_t lo, int64_t hi) {
   }
 }
 
-// Bond energies U = ½ k_a ext² + k_b (φ_i² + φ_i φ_j + φ_j²) (jaxdem.beam.bond_energy_law).
+// Bond energies U = ½ k_a ext² + k_b (φ_i² + φ_i φ_j + φ_j²) (jaxdem.dims.two.bond_energy_law).
 template <typename T>
 void energies(const Args<T>& a, int64_t lo, int64_t hi) {
   const T* __restrict u = a.u;
@@ -221,11 +224,13 @@ void particles(const Args<T>& a, int64_t lo, int64_t hi) {
       sx += e[0]; sy += e[1]; sm += e[2];
     }
     a.f[2 * p] = sx; a.f[2 * p + 1] = sy; a.tau[p] = sm;
-    if (a.v_out) {  // second half kick; v_x of X_min / X_max DEs is prescribed (0 / V)
+    if (a.v_out) {  // second half kick; the axis component of the fixed DEs: V / 0
       const T h = T(0.5) * a.dt;
       const T vx = a.v_out[2 * p] + h * sx * a.inv_m[p];
-      a.v_out[2 * p] = a.fix_x[p] ? (a.xmax[p] ? a.V : T(0)) : vx;
-      a.v_out[2 * p + 1] = a.v_out[2 * p + 1] + h * sy * a.inv_m[p];
+      const T vy = a.v_out[2 * p + 1] + h * sy * a.inv_m[p];
+      const T pv = a.moving[p] ? a.V : T(0);
+      a.v_out[2 * p] = (a.fixed[p] && a.axis == 0) ? pv : vx;
+      a.v_out[2 * p + 1] = (a.fixed[p] && a.axis == 1) ? pv : vy;
       a.w_out[p] = a.w_out[p] + h * sm * a.inv_J[p];
     }
   }
@@ -430,7 +435,7 @@ ffi::Error Forces(ffi::Buffer<DT> u, ffi::Buffer<DT> theta,
   return ffi::Error::Success();
 }
 
-// One velocity-Verlet step (jaxdem.integrate.step): scalars = [1/A, R_B/I, σ_B^f, Δt,
+// One velocity-Verlet step (jaxdem.engine.step.step): scalars = [1/A, R_B/I, σ_B^f, Δt,
 // U(t + Δt), V(t + Δt)].
 template <ffi::DataType DT>
 ffi::Error Step(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<DT> v,
@@ -438,8 +443,9 @@ ffi::Error Step(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<DT> v,
                 ffi::Buffer<ffi::PRED> intact, ffi::Buffer<ffi::S32> bi,
                 ffi::Buffer<ffi::S32> bj, ffi::Buffer<DT> d0, ffi::Buffer<DT> L0,
                 ffi::Buffer<DT> ka, ffi::Buffer<DT> kb, ffi::Buffer<ffi::S32> table,
-                ffi::Buffer<DT> inv_m, ffi::Buffer<DT> inv_J, ffi::Buffer<ffi::PRED> fix_x,
-                ffi::Buffer<ffi::PRED> xmax, ffi::Buffer<DT> scalars, bool breaking,
+                ffi::Buffer<DT> inv_m, ffi::Buffer<DT> inv_J, ffi::Buffer<ffi::PRED> fixed,
+                ffi::Buffer<ffi::PRED> moving, ffi::Buffer<DT> scalars, bool breaking,
+                int64_t axis,
                 ffi::ResultBuffer<DT> u_out, ffi::ResultBuffer<DT> th_out,
                 ffi::ResultBuffer<DT> v_out, ffi::ResultBuffer<DT> w_out,
                 ffi::ResultBuffer<DT> f, ffi::ResultBuffer<DT> tau,
@@ -456,7 +462,7 @@ ffi::Error Step(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<DT> v,
   bt.check(d0.element_count(), 2 * m); bt.check(ka.element_count(), m);
   bt.check(kb.element_count(), m); bt.check(table.element_count(), n * bt.k);
   bt.check(inv_m.element_count(), n); bt.check(inv_J.element_count(), n);
-  bt.check(fix_x.element_count(), n); bt.check(xmax.element_count(), n);
+  bt.check(fixed.element_count(), n); bt.check(moving.element_count(), n);
   bt.check(scalars.element_count(), 6); bt.check(u_out->element_count(), 2 * n);
   bt.check(th_out->element_count(), n);
   bt.check(v_out->element_count(), 2 * n); bt.check(w_out->element_count(), n);
@@ -465,6 +471,8 @@ ffi::Error Step(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<DT> v,
   bt.check(ends->element_count(), 3 * (2 * m + 1));
   if (!bt.ok || bt.k == 0)
     return ffi::Error::InvalidArgument("jaxdem beam kernel: inconsistent shapes");
+  if (axis < 0 || axis > 1)
+    return ffi::Error::InvalidArgument("jaxdem beam kernel: the prescribed axis must be 0 or 1");
   for (int64_t b = 0; b < bt.B; ++b) {
     const T* sc = member<const T>(scalars, b, 6);
     // the bond pass reads the drifted u, θ (u_out, th_out), written by the drift phase
@@ -475,7 +483,8 @@ ffi::Error Step(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<DT> v,
     a.v0 = member<const T>(v, b, 2 * n); a.w0 = member<const T>(omega, b, n);
     a.f0 = member<const T>(f0, b, 2 * n); a.tau0 = member<const T>(tau0, b, n);
     a.inv_m = member<const T>(inv_m, b, n); a.inv_J = member<const T>(inv_J, b, n);
-    a.fix_x = member<const bool>(fix_x, b, n); a.xmax = member<const bool>(xmax, b, n);
+    a.fixed = member<const bool>(fixed, b, n); a.moving = member<const bool>(moving, b, n);
+    a.axis = axis;
     a.dt = sc[3]; a.U = sc[4]; a.V = sc[5];
     a.u_out = member<T>(&*u_out, b, 2 * n); a.th_out = member<T>(&*th_out, b, n);
     a.v_out = member<T>(&*v_out, b, 2 * n); a.w_out = member<T>(&*w_out, b, n);
@@ -540,10 +549,11 @@ ffi::Error Energy(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<ffi::S32
       JAXDEM_BOND_ARGS(DT)                                                   \
       .Arg<ffi::Buffer<DT>>() /* inv_m */                                    \
       .Arg<ffi::Buffer<DT>>() /* inv_J */                                    \
-      .Arg<ffi::Buffer<ffi::PRED>>() /* fix_x */                             \
-      .Arg<ffi::Buffer<ffi::PRED>>() /* xmax */                              \
+      .Arg<ffi::Buffer<ffi::PRED>>() /* fixed */                             \
+      .Arg<ffi::Buffer<ffi::PRED>>() /* moving */                            \
       .Arg<ffi::Buffer<DT>>() /* scalars */                                  \
       .Attr<bool>("breaking")                                                \
+      .Attr<int64_t>("axis")                                                 \
       .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* u, theta */          \
       .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* v, omega */          \
       .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* f, tau */            \

@@ -1,14 +1,20 @@
-"""The velocity-Verlet step as a compiled CPU kernel (XLA FFI custom call): `reduction="native"`.
+"""The velocity-Verlet step as a compiled CPU kernel (XLA FFI custom call): `backend="native"`.
 
-`step` does what `jaxdem.integrate.step` does (drift, beam forces with masked breaking,
-kick, the X_min / X_max conditions) in one call; `particle_forces` is the force pass
-alone, as `jaxdem.forces.particle_forces`. Both give the JAX path's numbers to round-off
-(tests/test_native.py) at 3–5× its speed on CPU (docs/performance.md §1): each bond's
+`step` is the sibling of `jaxdem.engine.step.step` with the same signature and the same
+numbers to round-off (drift, beam forces with masked breaking, kick, the boundary's
+prescribed DOFs) in one call; `particle_forces` is the force pass alone, as
+`jaxdem.engine.forces.particle_forces`; `strain_energy` the records' energy pass. The
+kernel runs 3–5× faster than the JAX path on CPU (docs/performance.md §1): each bond's
 intermediates stay in registers, the law loop is vectorised, and every phase is split
 over the cores by a small spinning thread pool (beam_kernel.cc). Results do not depend
-on the number of threads. Derivatives (jvp, grad) use the JAX law (`custom_jvp`); under
-`vmap` every operand is broadcast to the batch and the kernel runs the members one after
-another, each on all threads. CPU only: on GPU use "table" or "segment_sum".
+on the number of threads. Derivatives (jvp, grad) use the JAX step (`custom_jvp`), so
+the kernel must compute exactly what the JAX step computes: `check` refuses, with
+`NativeUnavailable`, every configuration, coefficient field, boundary or dimension the
+kernel does not implement. Under `vmap` every operand is broadcast to the batch and the
+kernel runs the members one after another, each on all threads. CPU only.
+
+This module imports the engine (the JAX step for the derivatives); the engine never
+imports it: `jaxdem.engine.backends` chooses between the two.
 
 The kernel is compiled at first use by the C++ compiler (`$CXX`, else g++) against the
 XLA FFI headers that ship with jaxlib, into a cache keyed on the source, flags, jaxlib,
@@ -32,6 +38,11 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+
+from jaxdem.engine import forces as jax_forces
+from jaxdem.engine import step as jax_step
+from jaxdem.engine.beam import Coef
+from jaxdem.engine.boundary import Boundary
 
 SOURCE = Path(__file__).with_name("beam_kernel.cc")
 FLAGS = ("-O3", "-march=native", "-std=c++17", "-shared", "-fPIC", "-fno-math-errno",
@@ -135,21 +146,52 @@ def build_error() -> str | None:
 
 def _require():
     if not available():
-        raise NativeUnavailable(f'reduction="native" is not available: {build_error()}')
+        raise NativeUnavailable(f"the native backend is not available: {build_error()}")
+
+
+# What the kernel implements. A field added to Coef, the Config or the Boundary must be
+# implemented in beam_kernel.cc (and added here) before the native backend accepts it:
+# otherwise its forward pass would ignore what its derivatives (the JAX step) honour.
+COEF_FIELDS = frozenset({"inv_m", "inv_J", "mass", "inertia", "EA", "EI", "A", "I", "rb",
+                         "strength", "dt", "k_axial", "k_bend"})
+CONFIG_FIELDS = frozenset({"units", "stride", "records", "breaking", "backend", "reduction",
+                           "energies", "precision", "unroll", "checkpoint"})
+BOUNDARY_FIELDS = frozenset({"fixed", "moving", "drive", "probe", "axis", "program", "record"})
+DIMS = (2,)
+
+
+def check(geo, coef=None, cfg=None, boundary=None, dtype=None) -> None:
+    """Refuse (NativeUnavailable) what the kernel does not implement."""
+    _require()
+    if geo.dim not in DIMS:
+        raise NativeUnavailable(f"the native kernel implements 2D only, not {geo.dim}D; "
+                                'use backend="jax"')
+    if dtype is not None and jnp.dtype(dtype) not in _TARGETS:
+        raise NativeUnavailable(f"the native kernel takes float64 or float32, not {dtype}")
+    for obj, known, what in ((coef, COEF_FIELDS, "coefficient"), (cfg, CONFIG_FIELDS, "configuration"),
+                             (boundary, BOUNDARY_FIELDS, "boundary")):
+        if obj is None:
+            continue
+        extra = {f.name for f in dataclasses.fields(obj)} - known
+        if extra:
+            raise NativeUnavailable(f"the native kernel does not implement the {what} field(s) "
+                                    f"{', '.join(sorted(extra))}; use backend=\"jax\"")
+    if boundary is not None and boundary.axis not in (0, 1):
+        raise NativeUnavailable(f"the native kernel prescribes axis 0 or 1, not {boundary.axis}")
 
 
 def _law_scalars(coef, dtype):
     return [jnp.asarray(x, dtype) for x in (1.0 / coef.A, coef.rb / coef.I, coef.strength)]
 
 
-def _call(u, theta, intact, geo, coef, breaking: bool):
+def _call(u, rot, intact, geo, coef, breaking: bool):
     dt = u.dtype
     scalars = jnp.stack(_law_scalars(coef, dt))
-    n, m = theta.shape[0], geo.L0.shape[0]
+    n, m = rot.shape[0], geo.L0.shape[0]
     out = (jax.ShapeDtypeStruct((n, 2), dt), jax.ShapeDtypeStruct((n,), dt),
            jax.ShapeDtypeStruct((m,), jnp.bool_), jax.ShapeDtypeStruct((2 * m + 1, 3), dt))
     call = jax.ffi.ffi_call(_TARGETS[jnp.dtype(dt)], out, vmap_method="broadcast_all")
-    f, tau, new_intact, _ = call(u, theta, intact, geo.i, geo.j, geo.d0.astype(dt),
+    f, tau, new_intact, _ = call(u, rot, intact, geo.i, geo.j, geo.d0.astype(dt),
                                  geo.L0.astype(dt), coef.k_axial.astype(dt),
                                  coef.k_bend.astype(dt), geo.table, scalars,
                                  breaking=bool(breaking))
@@ -157,41 +199,31 @@ def _call(u, theta, intact, geo, coef, breaking: bool):
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(5,))
-def _forces(u, theta, intact, geo, coef, breaking):
-    return _call(u, theta, intact, geo, coef, breaking)
+def _forces(u, rot, intact, geo, coef, breaking):
+    return _call(u, rot, intact, geo, coef, breaking)
 
 
 @_forces.defjvp
 def _forces_jvp(breaking, primals, tangents):
-    from jaxdem import forces
-
-    law = lambda *a: forces.particle_forces(*a, breaking, "table")  # noqa: E731
+    law = lambda *a: jax_forces.particle_forces(*a, breaking, "table")  # noqa: E731
     _, t_out = jax.jvp(law, primals, tangents)
     return _forces(*primals, breaking), t_out
 
 
-def _check_dtype(dtype):
-    _require()
-    if dtype not in _TARGETS:
-        raise TypeError(f"the native kernel takes float64 or float32, not {dtype}")
-
-
-def particle_forces(u, theta, intact, geo, coef, breaking: bool, reduction: str = "native"):
+def particle_forces(u, rot, intact, geo, coef, breaking: bool, reduction: str = "table"):
     """Beam force (N, 2) and moment (N,) on every DE, and the updated intact mask
-    (`forces.particle_forces`'s signature; `reduction` is ignored)."""
-    _check_dtype(u.dtype)
-    return _forces(u, theta, intact, geo, coef, breaking)
+    (`jaxdem.engine.forces.particle_forces`'s signature; `reduction` is not used)."""
+    del reduction
+    check(geo, coef, dtype=u.dtype)
+    return _forces(u, rot, intact, geo, coef, breaking)
 
 
-def _step_call(state, geo, coef, cfg):
-    from jaxdem import loading
-    from jaxdem.state import State
-
+def _step_call(state, geo, coef, boundary, cfg):
     dt, dtype = coef.dt, state.u.dtype
-    t = (state.step + 1).astype(dt.dtype) * dt  # as integrate.step
-    U, V = loading.boundary_motion(t, coef.v_max, coef.ramp_time)
+    t = (state.step + 1).astype(dt.dtype) * dt  # as jaxdem.engine.step
+    U, V = boundary.motion(t, cfg.units)
     scalars = jnp.stack(_law_scalars(coef, dtype) + [jnp.asarray(x, dtype) for x in (dt, U, V)])
-    n, m = state.theta.shape[0], geo.L0.shape[0]
+    n, m = state.rot.shape[0], geo.L0.shape[0]
     vec, col = jax.ShapeDtypeStruct((n, 2), dtype), jax.ShapeDtypeStruct((n,), dtype)
     out = (vec, col, vec, col, vec, col, jax.ShapeDtypeStruct((m,), jnp.bool_),
            jax.ShapeDtypeStruct((2 * m + 1, 3), dtype))
@@ -201,57 +233,53 @@ def _step_call(state, geo, coef, cfg):
     call = jax.ffi.ffi_call(_STEP_TARGETS[jnp.dtype(dtype)], out, vmap_method="broadcast_all",
                             input_output_aliases={k: k for k in range(7)})
     c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
-    u, theta, v, omega, f, tau, intact, _ = call(
-        state.u, state.theta, state.v, state.omega, state.f, state.tau, state.intact,
+    u, rot, v, omega, f, tau, intact, _ = call(
+        state.u, state.rot, state.v, state.omega, state.f, state.tau, state.intact,
         geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_bend), geo.table,
-        c(coef.inv_m), c(coef.inv_J), geo.fix_x, geo.xmax, scalars, breaking=bool(cfg.breaking))
-    return State(u=u, theta=theta, v=v, omega=omega, f=f, tau=tau, intact=intact,
-                 step=state.step + 1)
+        c(coef.inv_m), c(coef.inv_J), boundary.fixed, boundary.moving, scalars,
+        breaking=bool(cfg.breaking), axis=int(boundary.axis))
+    return type(state)(u=u, rot=rot, v=v, omega=omega, f=f, tau=tau, intact=intact,
+                       step=state.step + 1)
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
-def _step(state, geo, coef, cfg):
-    return _step_call(state, geo, coef, cfg)
+@functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
+def _step(state, geo, coef, boundary, cfg):
+    return _step_call(state, geo, coef, boundary, cfg)
 
 
 @_step.defjvp
 def _step_jvp(cfg, primals, tangents):
-    from jaxdem import integrate
-
-    jax_step = lambda s, g, c: integrate.step(s, g, c, dataclasses.replace(cfg, reduction="table"))  # noqa: E731
-    _, t_out = jax.jvp(jax_step, primals, tangents)
+    fn = lambda s, g, c, b: jax_step.step(s, g, c, b, cfg)  # noqa: E731
+    _, t_out = jax.jvp(fn, primals, tangents)
     return _step(*primals, cfg), t_out
 
 
-def step(state, geo, coef, cfg):
-    """One velocity-Verlet step, as `jaxdem.integrate.step` with `cfg` (X_min / X_max
-    conditions included), in one kernel call: drift, forces, kick."""
-    _check_dtype(state.u.dtype)
-    return _step(state, geo, coef, cfg)
+def step(state, geo, coef: Coef, boundary: Boundary, cfg):
+    """One velocity-Verlet step, as `jaxdem.engine.step.step`, in one kernel call."""
+    check(geo, coef, cfg, boundary, state.u.dtype)
+    return _step(state, geo, coef, boundary, cfg)
 
 
 @jax.custom_jvp
-def _energy(u, theta, intact, geo, coef):
+def _energy(u, rot, intact, geo, coef):
     dtype = u.dtype
     c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
     call = jax.ffi.ffi_call(_ENERGY_TARGETS[jnp.dtype(dtype)],
                             jax.ShapeDtypeStruct(geo.L0.shape, dtype), vmap_method="broadcast_all")
-    U = call(u, theta, geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_bend))
+    U = call(u, rot, geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_bend))
     return jnp.sum(jnp.where(intact, U, 0.0))
 
 
 @_energy.defjvp
 def _energy_jvp(primals, tangents):
-    from jaxdem import forces
-
-    _, t_out = jax.jvp(forces.strain_energy, primals, tangents)
+    _, t_out = jax.jvp(jax_forces.strain_energy, primals, tangents)
     return _energy(*primals), t_out
 
 
-def strain_energy(u, theta, intact, geo, coef):
-    """Σ U over intact bonds, as `jaxdem.forces.strain_energy` (the records' energy pass)."""
-    _check_dtype(u.dtype)
-    return _energy(u, theta, intact, geo, coef)
+def strain_energy(u, rot, intact, geo, coef):
+    """Σ U over intact bonds, as `jaxdem.engine.forces.strain_energy`."""
+    check(geo, coef, dtype=u.dtype)
+    return _energy(u, rot, intact, geo, coef)
 
 
 def kernel_stats(reset: bool = False) -> tuple[float, int]:

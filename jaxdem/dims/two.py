@@ -1,4 +1,4 @@
-"""One cohesive Euler–Bernoulli beam in 2D: energy, closed-form forces, failure stress.
+"""The 2D dimension: DEs in the plane with one rotation θ about z; the 2D beam law.
 
 Chord d = d0 + (u_j − u_i), L = |d|, e = d/L, n = (−e_y, e_x); chord rotation
 β = atan2(d0 × d, d0 · d) ∈ (−π, π]; φ_i = θ_i − β, φ_j = θ_j − β, wrapped to [−π, π].
@@ -6,24 +6,30 @@ Chord d = d0 + (u_j − u_i), L = |d|, e = d/L, n = (−e_y, e_x); chord rotatio
     U = ½ (E A / L0)(L − L0)² + (2 E I / L0)(φ_i² + φ_i φ_j + φ_j²)
 
 N = (E A / L0)(L − L0); M_i = (2EI/L0)(2φ_i + φ_j); M_j = (2EI/L0)(φ_i + 2φ_j);
-V = (M_i + M_j)/L; force on j: F_j = −N e + V n, on i: −F_j; moments −M_i on i, −M_j on j.
+V = (M_i + M_j)/L; force on j: F_j = −N e + V n, on i: −F_j; moments −M_i on i, −M_j on j
+(docs/model.md §3).
 
 Round-off: the extension is computed cancellation-free as (2 d0·du + du·du)/(L + L0)
 and the chord cross product as d0 × du (d0 × d0 = 0), so float32 keeps the strain and
-rotation signal of small displacements (PERFORMANCE-NOTES.md). β uses `atan2`, an
-octant-reduced polynomial (|error| ≤ 4.5e-16 rad on (−π, π], relative ≤ 5e-16)
-that vectorises: XLA lowers `jnp.arctan2` to a scalar libm call (≈ 15 ns a bond on CPU).
+rotation signal of small displacements. β uses `atan2`, an octant-reduced polynomial
+(|error| ≤ 4.5e-16 rad on (−π, π], relative ≤ 5e-16) that vectorises: XLA lowers
+`jnp.arctan2` to a scalar libm call (≈ 15 ns a bond on CPU).
 
 `bond_law` is the hot path: elementwise on struct-of-arrays inputs (any shape), no dot
-products, so XLA fuses it into a few loops; `forces`/`energy` are the one-bond API.
+products, so XLA fuses it into a few loops; `forces`/`energy` are the one-bond API
+(tests, the statics Jacobian). The engine calls the module-level interface at the end
+(`law_args`, `loads`, `bond_energy`, `rest_rotation`, `drift_rotation`, `kick_spin`,
+`DOFS`, `dof_mass`), which every dimension provides.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 # atan(z)/z = Σ c_k z^(2k) on |z| ≤ tan(π/8): least-squares on Chebyshev nodes in 40-digit
 # arithmetic (mpmath); max |z·P(z²) − atan z| = 5.6e-17 there.
@@ -54,12 +60,6 @@ def atan2(y, x):
     base = jnp.where(steep, jnp.copysign(math.pi / 2, y),
                      jnp.where(x < 0, jnp.copysign(math.pi, y), 0.0))
     return (base + jnp.where(big, s * (math.pi / 4), 0.0)) + z * p
-
-
-def section(radius_ratio, mean_radius):
-    """Beam radius R_B = λ r̄, area A = πR_B², second moment I = πR_B⁴/4."""
-    rb = radius_ratio * mean_radius
-    return rb, jnp.pi * rb**2, 0.25 * jnp.pi * rb**4
 
 
 def wrap_angle(a):
@@ -115,17 +115,93 @@ def forces(d0, du, L0, theta_i, theta_j, EA, EI):
 
 
 bond_forces = jax.vmap(forces, in_axes=(0, 0, 0, 0, 0, None, None))
-bond_energy = jax.vmap(energy, in_axes=(0, 0, 0, 0, 0, None, None))
 
 
-def equivalent_stress(N, M_i, M_j, A, I, rb, T=0.0, J_t=1.0):
-    """Rankine σ_eq = ½(σ_N + sqrt(σ_N² + 4τ²)), σ_N = N/A + max|M|·R_B/I, τ = |T|R_B/J_t."""
-    sigma_n = N / A + jnp.maximum(jnp.abs(M_i), jnp.abs(M_j)) * rb / I
-    tau = jnp.abs(T) * rb / J_t
-    return 0.5 * (sigma_n + jnp.sqrt(sigma_n**2 + 4.0 * tau**2))
+
+# --- the dimension interface (every jaxdem.dims module provides these) ---------------
+
+DIM = 2
+ROTATION_DOFS = 1  # θ about z
+DOFS = DIM + ROTATION_DOFS  # per DE in the static solver: [u_x, u_y, θ]
 
 
-def equivalent_stress_2d(N, M_i, M_j, A, I, rb):
-    """2D (τ = 0): σ_eq = max(σ_N, 0) — no square root needed."""
-    sigma_n = N / A + jnp.maximum(jnp.abs(M_i), jnp.abs(M_j)) * rb / I
-    return jnp.maximum(sigma_n, 0.0)
+class Loads(NamedTuple):
+    """Per-bond loads as (M,) columns: force on j (on i: its negative), moment on DE i
+    and on DE j, axial force N, the largest bending moment magnitude and the torsion
+    moment (None in 2D) that the failure criterion reads."""
+
+    force_j: tuple
+    moment_i: tuple
+    moment_j: tuple
+    axial: jax.Array
+    bending: jax.Array
+    torsion: None
+
+
+def rest_rotation(n: int, dtype):
+    return jnp.zeros((n,), dtype)
+
+
+def zero_spin(n: int, dtype):
+    return jnp.zeros((n,), dtype)
+
+
+def kick_spin(omega, tau, inv_J, dt):
+    """ω + ½Δt τ/J."""
+    return omega + 0.5 * dt * tau * inv_J
+
+
+def drift_rotation(rot, omega_half, dt):
+    """θ + Δt ω½."""
+    return rot + dt * omega_half
+
+
+def chord_change(u, i, j):
+    """du = u_j − u_i as two (M,) columns. u is gathered as one complex number per DE
+    (u_x + i u_y): XLA's CPU gather costs per gathered element, so this halves it
+    (measured ≈ 2× faster than two real gathers); the subtraction is the same."""
+    c = jax.lax.complex(u[:, 0], u[:, 1])
+    du = c[j] - c[i]
+    return jnp.real(du), jnp.imag(du)
+
+
+def law_args(u, rot, geo, k_axial, k_bend) -> tuple:
+    """The bond law's inputs, struct-of-arrays (M,) columns."""
+    dux, duy = chord_change(u, geo.i, geo.j)
+    return (geo.d0[:, 0], geo.d0[:, 1], geo.L0, dux, duy, rot[geo.i], rot[geo.j], k_axial, k_bend)
+
+
+def loads(args) -> Loads:
+    """`bond_law` on `law_args`, as the engine's `Loads`."""
+    fx, fy, M_i, M_j, N = bond_law(*args)
+    return Loads(force_j=(fx, fy), moment_i=(-M_i,), moment_j=(-M_j,), axial=N,
+                 bending=jnp.maximum(jnp.abs(M_i), jnp.abs(M_j)), torsion=None)
+
+
+def no_loads(args) -> Loads:
+    z = jnp.zeros_like(args[3])
+    return Loads(force_j=(z, z), moment_i=(z,), moment_j=(z,), axial=z, bending=z, torsion=None)
+
+
+def bond_energy(args):
+    """U of every bond (M,), from `law_args`."""
+    return bond_energy_law(*args)
+
+
+def end_loads(q, d0, L0, EA, EI):
+    """Generalised loads on [u_ix, u_iy, θ_i, u_jx, u_jy, θ_j] of one beam (the static
+    solver's element: its Jacobian at q = 0 is minus the element stiffness)."""
+    Fj, Mi, Mj, _ = forces(d0, q[3:5] - q[0:2], L0, q[2], q[5], EA, EI)
+    return jnp.concatenate([-Fj, -Mi[None], Fj, -Mj[None]])
+
+
+def dof_scales(length: float):
+    """(load scale, DOF scale) per element DOF for E = 1 and lengths in `length`:
+    loads scale as [E L², E L², E L³], DOFs as [L, L, 1]."""
+    L = length
+    return np.array([L**2, L**2, L**3] * 2), np.array([L, L, 1.0] * 2)
+
+
+def dof_mass(mass, inertia):
+    """Mass of every DOF in the static solver's order (3p + c)."""
+    return np.stack([mass, mass, inertia], axis=1).ravel()

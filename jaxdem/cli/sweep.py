@@ -1,4 +1,4 @@
-"""`jaxdem sweep` and `jaxdem plot run|sweep` (registered through jaxdem.cli.REGISTER).
+"""`jaxdem sweep` and `jaxdem plot run|sweep` (registered through jaxdem.cli.main.REGISTER).
 
 `jaxdem sweep` with no arguments is the main job: the embedded porous sample, rates
 1e5–1e8 1/s, the heterogeneous protocol; it writes sweep.h5, sweep.csv and the UTS–rate
@@ -9,7 +9,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import h5py
 import numpy as np
+
+from jaxdem.cli.common import add_beam_args, add_engine_args, beam_from_args, emit_json
+from jaxdem.engine.state import BeamParams
+from jaxdem.io import files as io
+from jaxdem.tensile.sweeps import SWEEP_FORMAT, read_sweep, sweep
+from jaxdem.viz import run as plot_run
 
 
 def _floats(text: str, what: str) -> list[float]:
@@ -23,10 +30,6 @@ def _floats(text: str, what: str) -> list[float]:
 
 
 def _sweep(args) -> int:
-    from jaxdem import plot_run
-    from jaxdem.cli import beam_from_args, emit_json
-    from jaxdem.state import BeamParams
-    from jaxdem.sweep import sweep
     if Path(args.out).is_dir():
         raise ValueError(f"--out {args.out} is a directory")
     rates = _floats(args.rates, "rates")
@@ -41,7 +44,8 @@ def _sweep(args) -> int:
               csv_path=args.csv, shard=not args.no_shard, early_exit=not args.no_early_exit,
               snapshots=args.snapshots, max_strain=args.max_strain, max_steps=args.max_steps,
               dt_fraction=args.dt_fraction, precision=args.precision, max_batch=args.max_batch,
-              stop=args.stop, progress=not args.quiet)
+              stop=args.stop, backend=args.backend, reduction=args.reduction,
+              progress=not args.quiet)
     for row in r.table:
         print(f"{row['label']} {row['protocol']} {row['strain_rate']:.3g} 1/s: UTS "
               f"{row['uts'] / 1e6:.4g} MPa, modulus {row['apparent_modulus'] / 1e9:.4g} GPa, "
@@ -65,9 +69,6 @@ def _sweep(args) -> int:
 
 def _records(path, run_index=None):
     """Run records from a run file or a sweep file (all runs, or one)."""
-    import h5py
-    from jaxdem import io
-    from jaxdem.sweep import SWEEP_FORMAT, read_sweep
     path = Path(path)
     if not path.exists():
         raise ValueError(f"{path}: no such file")
@@ -91,7 +92,6 @@ def _records(path, run_index=None):
 
 
 def _run_snapshots(path):
-    import h5py
     with h5py.File(path, "r") as f:
         return [{k: g[k][...] for k in g} for _, g in sorted(f.get("snapshots", {}).items())]
 
@@ -109,7 +109,6 @@ def _rows(runs):
 
 
 def _plot_run(args) -> int:
-    from jaxdem import plot_run
     runs, _ = _records(args.file, args.run)
     plt = plot_run._plt()
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -121,7 +120,6 @@ def _plot_run(args) -> int:
 
 
 def _plot_sweep(args) -> int:
-    from jaxdem import io, plot_run
     runs, data = _records(args.file, None if args.kind in ("uts", "broken-rate", "collapse") else args.run)
     rows = _rows(runs)
     if args.kind == "uts":
@@ -162,7 +160,6 @@ def _plot_sweep(args) -> int:
 
 
 def register(sub, plot_sub) -> dict:
-    from jaxdem.cli import add_beam_args
     p = sub.add_parser("sweep", help="strain-rate sweep (vmapped, sharded), Kimberley fit, UTS plot")
     p.add_argument("samples", nargs="*", help="sample files (default: the embedded porous sample)")
     p.add_argument("--rates", default="1e5,1e6,1e7,1e8", metavar="R,R,...",
@@ -183,6 +180,7 @@ def register(sub, plot_sub) -> dict:
     p.add_argument("--max-steps", type=int, default=None, metavar="N")
     p.add_argument("--dt-fraction", type=float, default=0.15, metavar="C")
     p.add_argument("--precision", choices=("float64", "float32"), default="float64")
+    add_engine_args(p)
     p.add_argument("--max-batch", type=int, default=16, metavar="B", help="members per vmapped batch")
     p.add_argument("--stop", choices=("vanished", "broken"), default="vanished",
                    help="after the peak: run to twice the time σ̄ vanished (default) or tensile's rule")

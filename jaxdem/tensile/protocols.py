@@ -7,7 +7,7 @@ is quasi-stationary, and the velocities and spins recorded there are scaled to t
 
 "Quasi-stationary" is measured, not assumed: the field is recorded at the first history
 record after the ramp that closes a window of one wave transit (L_x/C0) over which the
-force balance σ_Xmin/σ_Xmax stayed within `tolerance` (1 %) of 1. The diagnostic (the
+force balance σ_min/σ_max stayed within `tolerance` (1 %) of 1. The diagnostic (the
 ratio at the record, its worst deviation over the window, the record's time and strain)
 travels with the field. If no window balances within `max_transits`, the best-balanced
 one is taken and `balanced` is False. `average=True` records the mean field over the
@@ -15,7 +15,10 @@ window instead of the instantaneous one (an option; the study records one instan
 preliminary run depends on the sample, the beams and the density, not on the target
 rate, so it is cached: a sweep over rates does it once.
 
-`quasistatic_field` is the alternative from one static solve (jaxdem.statics): V_max times
+The preliminary run is the engine's chunk driver (`jaxdem.engine.driver.simulate`, one
+record per chunk), so it gets the same finiteness check as every run.
+
+`quasistatic_field` is the alternative from one static solve (`jaxdem.tensile.static`): V_max times
 the displacement field per unit X_max displacement. `field_difference` compares two fields
 (relative L2 over all DEs, velocities in m/s and spins scaled by r̄ to m/s).
 """
@@ -24,26 +27,30 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 
 import jax.numpy as jnp
 import numpy as np
 
-from jaxdem import integrate, stability, statics
+from jaxdem import defaults
+from jaxdem.engine import driver
+from jaxdem.engine.state import BeamParams, Params, make_geometry, rest_state
 from jaxdem.sample.base import Sample, fingerprint
-from jaxdem.state import BeamParams, Params, make_geometry, rest_state
+from jaxdem.statics import stability
+from jaxdem.tensile import static as statics
+from jaxdem.tensile.loading import check_axis, make_boundary
 from jaxdem.units import Units
 
 PRELIMINARY_VELOCITY = 0.01  # V_max⁰ [m/s], the study's
 BALANCE_TOLERANCE = 0.01  # |σ_Xmin/σ_Xmax − 1| for "quasi-stationary"
-EQUILIBRIUM_TRANSITS = 4
 
 
 @dataclasses.dataclass
 class VelocityField:
     """An initial field per unit X_max velocity, with how it was obtained.
 
-    velocity: (N, 2) [m/s per m/s of V_max]; spin: (N,) [rad/s per m/s]; diagnostics:
-    record_time [s], record_strain, balance (σ_Xmin/σ_Xmax at the record),
+    velocity: (N, dim) [m/s per m/s of V_max]; spin: (N,) [rad/s per m/s] in 2D;
+    diagnostics: record_time [s], record_strain, balance (σ_min/σ_max at the record),
     balance_window_max (max |ratio − 1| over the window), steps, wall_time_s,
     history (the preliminary run's history).
     """
@@ -63,69 +70,66 @@ _CACHE: dict[tuple, VelocityField] = {}
 
 def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
                         v_max0: float = PRELIMINARY_VELOCITY, tolerance: float = BALANCE_TOLERANCE,
-                        dt_fraction: float = stability.DEFAULT_DT_FRACTION,
+                        dt_fraction: float = defaults.DT_FRACTION,
                         precision: str = "float64", max_transits: float = 40.0,
                         ramp_time: float | None = None, average: bool = False,
-                        cache: bool = True) -> VelocityField:
+                        cache: bool = True, axis="x", backend: str = defaults.BACKEND) -> VelocityField:
     """VH field of `sample` from the study's preliminary run (see the module docstring).
 
-    beam: beam parameters [SI]; de_density: ρ_DE [kg/m³]; v_max0: preliminary X_max
-    velocity [m/s]; tolerance: allowed |σ_Xmin/σ_Xmax − 1|; max_transits: give up (and
+    beam: beam parameters [SI]; de_density: ρ_DE [kg/m³]; v_max0: preliminary face
+    velocity [m/s]; tolerance: allowed |σ_min/σ_max − 1|; max_transits: give up (and
     take the best-balanced window seen) after ramp + this many wave transits; ramp_time:
     preliminary rise time [s] (default t_eq); average: record the mean field over the
-    balanced window instead of the study's instantaneous field.
+    balanced window instead of the study's instantaneous field; axis: loading axis.
     """
+    a = check_axis(sample, axis)
     key = _key(sample, beam, de_density, v_max0, tolerance, dt_fraction, precision,
-               max_transits, ramp_time, average)
+               max_transits, ramp_time, average, a)
     if cache and key in _CACHE:
         return _CACHE[key]
-    import time
     wall0 = time.perf_counter()
     young, lam = float(beam.young), float(beam.radius_ratio)
     dt, _ = stability.time_step(sample, young, lam, de_density, dt_fraction)
-    st = statics.tensile(sample, young, lam)
-    lx = float(sample.extent()[0])
+    st = statics.tensile(sample, young, lam, axis=a)
+    length = float(sample.extent()[a])
     rho = de_density * sample.de_volume.sum() / sample.volume
-    transit = lx / math.sqrt(st.young / rho)
-    ramp = EQUILIBRIUM_TRANSITS * transit if ramp_time is None else float(ramp_time)
+    transit = length / math.sqrt(st.young / rho)
+    ramp = defaults.EQUILIBRIUM_TRANSITS * transit if ramp_time is None else float(ramp_time)
     # ≈ 16 records per transit: the window is resolved and the record lands close to it
     stride = max(1, int(transit / dt / 16))
     units = Units.for_sample(sample.mean_radius, sample.de_density)
-    cfg = integrate.Config(units=units, stride=stride, records=1, breaking=False,
-                           energies=False, precision=precision, reduction="auto")
+    cfg = driver.Config(units=units, stride=stride, records=1, breaking=False,
+                        energies=False, precision=precision, backend=backend)
     geo = make_geometry(sample, units, cfg.dtype)
-    params = Params(beam=beam, de_density=de_density, dt=dt, v_max=v_max0, ramp_time=ramp)
-    state = integrate.initial_state(rest_state(geo, cfg.dtype), geo, params, cfg)
+    params = Params(beam=beam, de_density=de_density, dt=dt)
+    boundary = make_boundary(sample, units, axis=a, v_max=v_max0, ramp_time=ramp)
+    state = driver.initial_state(rest_state(geo, cfg.dtype), geo, params, cfg)
     window = max(2, int(math.ceil(transit / (stride * dt))))
-
     n_max = int(math.ceil((ramp + max_transits * transit) / dt / stride))
-    n_bonds0 = jnp.asarray(geo.n_bonds, cfg.dtype)
-    params = integrate.as_params(params)
-    exe, _ = integrate.compiled_chunk(state, geo, params, n_bonds0, cfg)
-    recs, vs, ws = [], [], []
-    best = (np.inf, None)
-    for _ in range(n_max):
-        state, h = exe(state, geo, params, n_bonds0)
-        recs.append({key: float(np.asarray(v)[-1]) for key, v in h.items()})
-        vs.append(np.array(state.v, np.float64, copy=True))
-        ws.append(np.array(state.omega, np.float64, copy=True))
+    vs, ws = [], []
+    best = [np.inf, None]
+
+    def balanced(h, s):
+        vs.append(np.array(s.v, np.float64, copy=True))
+        ws.append(np.array(s.omega, np.float64, copy=True))
         if len(vs) > window:
             vs.pop(0)
             ws.pop(0)
-        if len(recs) < window or recs[-window]["time"] < ramp:
-            continue
-        worst = max(abs(r["stress_xmin"] / r["stress_xmax"] - 1.0) for r in recs[-window:])
+        n = h["time"].size
+        if n < window or h["time"][-window] < ramp:
+            return None
+        worst = float(np.max(np.abs(h["stress_min"][-window:] / h["stress_max"][-window:] - 1.0)))
         if worst < best[0]:
-            best = (worst, (len(recs), list(vs), list(ws)))
-        if worst <= tolerance:
-            break
+            best[:] = [worst, (n, list(vs), list(ws))]
+        return "balanced" if worst <= tolerance else None
+
+    traj = driver.simulate(state, geo, params, boundary, cfg, n_max * stride, stop=balanced)
     if best[1] is None:
         raise ValueError(f"the preliminary run ended before one transit after the ramp; raise "
                          f"max_transits (got {max_transits})")
     worst, (n_rec, vs, ws) = best
-    recs = recs[:n_rec]
-    h = {key: np.array([r[key] for r in recs]) for key in recs[0]}
-    v_rec = float(h["strain_rate"][-1]) * lx  # X_max velocity at the record [m/s]
+    h = {k: v[:n_rec] for k, v in traj.history.items()}
+    v_rec = float(h["strain_rate"][-1]) * length  # face velocity at the record [m/s]
     if average:  # mean over the balanced window: the DE-scale vibrations average out
         v_last, w_last = np.mean(vs, axis=0), np.mean(ws, axis=0)
     else:  # the study's instantaneous record
@@ -133,7 +137,7 @@ def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
     velocity = v_last * units.velocity / v_rec
     spin = w_last / units.time / v_rec
     diag = dict(record_time=float(h["time"][-1]), record_strain=float(h["strain"][-1]),
-                balance=float(h["stress_xmin"][-1] / h["stress_xmax"][-1]),
+                balance=float(h["stress_min"][-1] / h["stress_max"][-1]),
                 balance_window_max=float(worst), balanced=bool(worst <= tolerance),
                 averaged=bool(average), ramp_time=ramp, v_max0=v_max0,
                 steps=int(n_rec * stride), wall_time_s=time.perf_counter() - wall0, history=h)
@@ -146,22 +150,25 @@ def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
 
 
 def quasistatic_field(sample: Sample, beam: BeamParams | None = None,
-                      static: statics.StaticResult | None = None) -> VelocityField:
-    """V_max × the static displacement field per unit X_max displacement (one solve).
+                      static: statics.StaticResult | None = None, axis="x") -> VelocityField:
+    """V_max × the static displacement field per unit face displacement (one solve).
 
-    The static solve pins one u_y to remove the rigid y translation; a loaded sample
-    starting from rest has zero y momentum instead, so the mass-weighted mean v_y is
-    removed (a rigid translation: it changes no stress).
+    The static solve pins one transverse translation to remove the rigid mode; a loaded
+    sample starting from rest has zero transverse momentum instead, so the mass-weighted
+    mean transverse velocity is removed (a rigid translation: it changes no stress).
     """
     if static is None:
         beam = BeamParams() if beam is None else beam
-        static = statics.tensile(sample, float(beam.young), float(beam.radius_ratio))
-    delta = static.strain * float(sample.extent()[0])
+        static = statics.tensile(sample, float(beam.young), float(beam.radius_ratio), axis=axis)
+    a = static.axis
+    delta = static.strain * float(sample.extent()[a])
     velocity = static.displacement / delta
     m = sample.radius**3
-    velocity[:, 1] -= np.sum(m * velocity[:, 1]) / m.sum()
+    for k in range(sample.dim):
+        if k != a:
+            velocity[:, k] -= np.sum(m * velocity[:, k]) / m.sum()
     return VelocityField(velocity=velocity, spin=static.rotation / delta,
-                         diagnostics=dict(balance=static.stress_xmin / static.stress_xmax))
+                         diagnostics=dict(balance=static.stress_min / static.stress_max))
 
 
 def diagnostic_scalars(field: VelocityField) -> dict:

@@ -10,9 +10,9 @@ density over rates) Kimberley's law is fitted, and once over all runs with the �
 normalisation (ε̇0 ∝ 1/√ρ, 1/√E).
 
 Files: one HDF5 sweep file (root attrs format="jaxdem-sweep", version=1, the fits as
-JSON; a group `runs/NNNN` per member laid out as a DESIGN §4 run file: its attrs,
+JSON; a group `runs/NNNN` per member laid out as a run file (docs/model.md §7): its attrs,
 `history/*`, `snapshots/NNNN/*`, plus `fragments/sizes` and `diagnostics/balance_ratio`
-(σ_Xmin/σ_Xmax per record)) and a tidy CSV, one row per run.
+(σ_min/σ_max per record)) and a tidy CSV, one row per run.
 """
 
 from __future__ import annotations
@@ -27,10 +27,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from jaxdem import analysis, batch, io
-from jaxdem.kimberley import fit_kimberley
+from jaxdem import defaults
+from jaxdem.engine.state import BeamParams
+from jaxdem.io import files as io
 from jaxdem.sample.base import Sample
-from jaxdem.state import BeamParams
+from jaxdem.tensile import analysis, batch
+from jaxdem.tensile.kimberley import fit_kimberley
 
 DEFAULT_RATES = (1e5, 1e6, 1e7, 1e8)
 SWEEP_FORMAT = "jaxdem-sweep"
@@ -58,7 +60,6 @@ class SweepResult:
 
 
 def _as_samples(samples, labels):
-    from jaxdem import defaults
     if samples is None:
         samples = [defaults.sample_path("porous")]
     if isinstance(samples, (str, Path, Sample)):
@@ -98,7 +99,8 @@ def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
           group_ratio: float = 3.0, max_batch: int = 16, shard: bool = True,
           early_exit: bool = True, snapshots: int = 0, fragment_min: int = analysis.FRAGMENT_MIN_DE,
           breaking: bool = True, precision: str = "float64", record_every: int | None = None,
-          records: int | None = None,
+          records: int | None = None, backend: str = defaults.BACKEND,
+          reduction: str = defaults.REDUCTION,
           stop_when_broken: bool = True, stop="vanished", progress: bool = False,
           **options) -> SweepResult:
     """Run the tensile test for every sample × beam × density × rate.
@@ -108,8 +110,9 @@ def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
     (default Table 2); densities: dense-material densities [kg/m³] (None: the sample's);
     out / csv_path: HDF5 sweep file and CSV to write (csv_path defaults to out with .csv);
     snapshots: per-run snapshots kept (with virial σ_xx); stop: "vanished" (default: run on
-    until twice the time at which σ̄ first vanished), "broken" (tensile_test's rule); options: max_strain, max_steps,
-    max_time, dt_fraction, ramp_time (as for tensile_test); record_every / records: steps
+    until twice the time at which σ̄ first vanished), "broken" (tensile_test's rule);
+    backend / reduction: as for tensile_test; options: max_strain, max_steps, max_time,
+    dt_fraction, ramp_time, axis (as for tensile_test); record_every / records: steps
     per history record and records per chunk (a chunk is where stops are checked and
     snapshots taken; default tensile_test's ≈ 2000 records, 100 per chunk).
     """
@@ -127,13 +130,14 @@ def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
                 for rate in rates:
                     members.append(batch.prepare(s, strain_rate=rate, protocol=protocol, beam=b,
                                                  density=density, breaking=breaking,
-                                                 precision=precision, label=label, **options))
+                                                 precision=precision, label=label,
+                                                 backend=backend, **options))
                     meta.append(dict(label=label, sample_file=path or "in-memory",
                                      sample_sha256=sha, beam_index=bi, density_arg=density))
     runs, stats = [None] * len(members), []
     for g, idx in enumerate(group(members, group_ratio, max_batch)):
         res, st = batch.run([members[i] for i in idx], breaking=breaking, precision=precision,
-                            record_every=record_every, records=records, shard=shard,
+                            backend=backend, reduction=reduction, record_every=record_every, records=records, shard=shard,
                             early_exit=early_exit,
                             stop_when_broken=stop_when_broken, stop=stop, snapshots=snapshots,
                             progress=progress)
@@ -146,7 +150,6 @@ def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
         fr = analysis.fragment_stats(m.sample.n_particles, m.sample.pairs,
                                      np.asarray(r.state.intact), fragment_min)
         r.fragments = fr
-        r.sample = m.sample
         row = dict(run=k, label=mt["label"], batch=r.batch, void_fraction=m.sample.void_fraction(),
                    density=m.rho, sample_file=mt["sample_file"], sample_sha256=mt["sample_sha256"])
         row.update({key: v for key, v in r.config.items() if key in TABLE_KEYS and key not in row})
@@ -235,18 +238,18 @@ def write_sweep(result: SweepResult, path) -> Path:
             g.attrs["version"] = io.VERSION
             g.attrs["package_version"] = __version__
             for key, v in attrs.items():
-                g.attrs[key] = io._attr_value(v)
-            for key, v in r.history.items():
-                g.create_dataset(f"history/{key}", data=np.asarray(v))
+                g.attrs[key] = io.attr_value(v)
+            io.write_history(g, r.history, r.config["loading_axis"])
             g.create_dataset("fragments/sizes", data=np.asarray(r.fragments["sizes"], np.int64))
             g.create_dataset("diagnostics/balance_ratio", data=analysis.balance_ratio(r.history))
-            snaps = list(getattr(r, "snapshots", []) or [])
+            snaps = list(r.snapshots)
             if not snaps:  # the final state, as write_run_file stores it, with its virial
+                a = "xyz".index(r.config["loading_axis"])
                 snaps = [dict(time=float(r.history["time"][-1]),
                               displacement=np.asarray(r.state.u) * r.units.length,
-                              rotation=np.asarray(r.state.theta),
+                              rotation=np.asarray(r.state.rot),
                               bond_alive=np.asarray(r.state.intact),
-                              virial_xx=analysis.virial_of_result(r, r.sample)[:, 0, 0])]
+                              virial_xx=analysis.virial_of_result(r, r.sample)[:, a, a])]
             for n, snap in enumerate(snaps):
                 sg = g.create_group(f"snapshots/{n:04d}")
                 for key, v in snap.items():
@@ -275,7 +278,7 @@ def read_sweep(path) -> dict:
                 sg = g["snapshots"][sn]
                 snaps.append(dict({k: sg[k][...] for k in sg}, time=float(sg.attrs.get("time", np.nan))))
             runs.append(dict(attrs={k: (v.decode() if isinstance(v, bytes) else v) for k, v in g.attrs.items()},
-                             history={k: g["history"][k][...] for k in g["history"]},
+                             history=io.read_history(g),
                              snapshots=snaps,
                              fragments=g["fragments/sizes"][...] if "fragments" in g else None,
                              balance_ratio=g["diagnostics/balance_ratio"][...]

@@ -1,5 +1,7 @@
-"""Fragmentation and equilibrium analysis of a tensile run (DESIGN §3, paper §6.2–6.3).
+"""What a tensile run tells (docs/model.md §5; the study's §6.2–6.3).
 
+- Curve: apparent modulus (slope of σ̄ against ε over 0 ≤ ε ≤ 2e-4, or up to the first
+  broken bond), UTS = max σ̄, the stop rules.
 - Breakage: broken-beam ratio at the UTS and "when the stress has vanished" (first record
   after the peak with σ̄ ≤ 1 % UTS), as in Fig. 9(b).
 - Fragments: connected components of the intact-bond graph; a fragment is a component of
@@ -10,7 +12,7 @@
   average is the bond-network stress and tracks σ̄ (tension > 0).
 - Equilibrium (paper §2): t_eq = n L_x/C0; the largest rate a relaxed sample takes in
   equilibrium, eq. 5, ε̇_max = σ_f/(n L_x √(ρE)) (σ_f: the run's UTS); the force-balance
-  ratio σ_Xmin/σ_Xmax over time, its value at the UTS and its worst deviation from 1 while
+  ratio σ_min/σ_max over time, its value at the UTS and its worst deviation from 1 while
   σ̄ ≥ 10 % of the UTS before the peak.
 """
 
@@ -21,11 +23,60 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
 
-from jaxdem import beam
+from jaxdem import defaults, dims
+from jaxdem.engine.beam import coefficients
+from jaxdem.engine.state import BeamParams, Params, make_geometry
 
 FRAGMENT_MIN_DE = 10  # smallest component counted as a fragment [DE]
 NULL_STRESS = 0.01  # "stress has vanished": σ̄ ≤ this × UTS after the peak
+
+
+# --- the curve ----------------------------------------------------------------------
+
+MODULUS_WINDOW = defaults.MODULUS_WINDOW  # strain window of the apparent modulus fit
+
+
+def apparent_modulus(history: dict, window: float = MODULUS_WINDOW) -> float:
+    """Least-squares slope of σ̄ against ε over 0 ≤ ε ≤ window, or up to the first broken
+    bond if earlier [Pa]; NaN when fewer than 3 records fall in the window."""
+    eps, sig, br = history["strain"], history["stress"], history["broken_ratio"]
+    limit = window
+    if np.any(br > 0):
+        limit = min(limit, eps[np.argmax(br > 0)])
+    sel = (eps >= 0) & (eps <= limit)
+    if np.count_nonzero(sel) < 3:
+        return float("nan")
+    return float(np.polyfit(eps[sel], sig[sel], 1)[0])
+
+
+def peak(history: dict) -> dict:
+    """UTS = max σ̄, with the strain and strain rate at which it occurs."""
+    k = int(np.argmax(history["stress"]))
+    return dict(uts=float(history["stress"][k]), strain_at_uts=float(history["strain"][k]),
+                strain_rate_at_uts=float(history["strain_rate"][k]), time_at_uts=float(history["time"][k]))
+
+
+def broken_stop(history: dict, drop: float = 0.01, settle: int = 10,
+                settle_tol: float = 0.01) -> str | None:
+    """'broken' once, after the peak, σ̄ averaged over the last `settle` records has fallen
+    below `drop`·UTS and the broken ratio has grown by less than `settle_tol` (relative)
+    over them. After fracture σ̄ rings about zero and loose DEs near the cracks keep
+    breaking a few bonds, so the average over a window (one t_eq in `tensile_test`) and a
+    relative tolerance make "has vanished and no longer changes" decidable."""
+    sig, br = history["stress"], history["broken_ratio"]
+    n = max(int(settle), 3)
+    if br[-1] <= 0 or sig.size < n + 1:
+        return None
+    k = int(np.argmax(sig))
+    uts = sig[k]
+    if uts <= 0 or sig.size - 1 - k < n:
+        return None
+    if abs(sig[-n:].mean()) >= drop * uts or br[-1] - br[-n] > settle_tol * br[-1]:
+        return None
+    return "broken"
 
 
 # --- breakage ------------------------------------------------------------------------
@@ -48,10 +99,9 @@ def breakage(history: dict, null: float = NULL_STRESS) -> dict:
 def vanished_stop(history: dict, margin: float = 1.0, null: float = NULL_STRESS,
                   settle: int = 10) -> str | None:
     """'vanished' once the time is (1 + margin) × the time at which σ̄ first fell to
-    `null`·UTS after the peak (bonds broken): the sweeps' stop rule. The engine's
-    `measure.broken_stop` (stress below 1 % *at the last record* and no bond broken for a
-    while) also stops it; after fracture σ̄ rings about zero, so that alone can take long."""
-    from jaxdem.measure import broken_stop
+    `null`·UTS after the peak (bonds broken): the sweeps' stop rule. `broken_stop` (the
+    mean σ̄ over the last window below 1 % of the UTS and the broken ratio settled) also
+    stops it; after fracture σ̄ rings about zero, so that alone can take long."""
     if broken_stop(history, settle=settle):
         return "broken"
     b = breakage(history, null)
@@ -64,8 +114,6 @@ def vanished_stop(history: dict, margin: float = 1.0, null: float = NULL_STRESS,
 
 def component_labels(n_particles: int, pairs: np.ndarray, intact: np.ndarray) -> np.ndarray:
     """Component label of every DE in the graph of the intact bonds."""
-    import scipy.sparse as sp
-    import scipy.sparse.csgraph as csgraph
     p = np.asarray(pairs)[np.asarray(intact, bool)]
     adj = sp.coo_matrix((np.ones(len(p)), (p[:, 0], p[:, 1])), shape=(n_particles, n_particles))
     return csgraph.connected_components(adj, directed=False)[1]
@@ -90,38 +138,34 @@ def fragment_stats(n_particles: int, pairs: np.ndarray, intact: np.ndarray,
 # --- virial stress -------------------------------------------------------------------
 
 @jax.jit
-def _virial(x0_d0, du, L0, theta_i, theta_j, i, j, w, EA, EI, radius, volume_ratio):
-    Fj, _, _, _ = beam.bond_forces(x0_d0, du, L0, theta_i, theta_j, EA, EI)
-    d = x0_d0 + du
-    T = (d[:, :, None] * (-Fj)[:, None, :]) * w[:, None, None]  # d ⊗ F_i per bond
-    n = radius.shape[0]
-    S = jax.ops.segment_sum(jnp.concatenate([T, T]), jnp.concatenate([i, j]), num_segments=n)
-    V = 4.0 / 3.0 * jnp.pi * radius**3 * volume_ratio
+def _virial(geo, coef, u, rot, intact):
+    d = dims.of(geo.dim)
+    loads = d.loads(d.law_args(u, rot, geo, coef.k_axial, coef.k_bend))
+    Fi = -jnp.stack(loads.force_j, axis=1)  # force of each bond on its i end
+    dvec = geo.d0 + (u[geo.j] - u[geo.i])
+    T = (dvec[:, :, None] * Fi[:, None, :]) * intact.astype(u.dtype)[:, None, None]
+    n = geo.n_particles
+    S = jax.ops.segment_sum(jnp.concatenate([T, T]), jnp.concatenate([geo.i, geo.j]), num_segments=n)
+    V = 4.0 / 3.0 * jnp.pi * geo.radius**3 * geo.volume_ratio
     return 0.5 * S / V[:, None, None]
 
 
-def virial(geo, coef, u, theta, intact, units) -> np.ndarray:
-    """(N, 2, 2) virial stress of every DE [Pa] (internal-unit geometry/state in,
-    SI out); coef from `jaxdem.integrate.coefficients`."""
-    u, theta = jnp.asarray(u), jnp.asarray(theta)
-    du = u[geo.j] - u[geo.i]
-    s = _virial(geo.d0, du, geo.L0, theta[geo.i], theta[geo.j], geo.i, geo.j,
-                jnp.asarray(intact).astype(u.dtype), coef.EA, coef.EI, geo.radius,
-                geo.volume_ratio)
+def virial(geo, coef, u, rot, intact, units) -> np.ndarray:
+    """(N, dim, dim) virial stress of every DE [Pa] (internal-unit geometry/state in,
+    SI out); coef from `jaxdem.engine.beam.coefficients`."""
+    s = _virial(geo, coef, jnp.asarray(u), jnp.asarray(rot), jnp.asarray(intact))
     return np.asarray(s) * units.pressure
 
 
 def virial_of_result(result, sample, state=None) -> np.ndarray:
-    """Virial stress (N, 2, 2) [Pa] of a TensileResult's final state (or `state`)."""
-    from jaxdem import integrate
-    from jaxdem.state import BeamParams, Params, make_geometry
+    """Virial stress (N, dim, dim) [Pa] of a TensileResult's final state (or `state`)."""
     c = result.config
     geo = make_geometry(sample, result.units)
     bp = BeamParams(c["beam_young"], c["beam_poisson"], c["beam_radius_ratio"], c["beam_strength"])
-    coef = integrate.coefficients(Params(beam=bp, de_density=c["de_density"], dt=result.scalars["dt"]),
-                                  geo, result.units, jnp.float64)
+    coef = coefficients(Params(beam=bp, de_density=c["de_density"], dt=result.scalars["dt"]),
+                        geo, result.units, jnp.float64)
     s = result.state if state is None else state
-    return virial(geo, coef, s.u, s.theta, s.intact, result.units)
+    return virial(geo, coef, s.u, s.rot, s.intact, result.units)
 
 
 # --- equilibrium ---------------------------------------------------------------------
@@ -138,10 +182,10 @@ def window_modulus(history: dict, window: float = 2e-4) -> float:
 
 
 def balance_ratio(history: dict) -> np.ndarray:
-    """σ_Xmin/σ_Xmax over time (NaN where σ_Xmax = 0)."""
-    smax = np.asarray(history["stress_xmax"], float)
+    """σ_min/σ_max over time (NaN where σ_max = 0)."""
+    smax = np.asarray(history["stress_max"], float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(smax != 0, np.asarray(history["stress_xmin"]) / smax, np.nan)
+        return np.where(smax != 0, np.asarray(history["stress_min"]) / smax, np.nan)
 
 
 def equilibrium_rate_limit(strength: float, lx: float, density: float, young: float,

@@ -1,12 +1,15 @@
-"""Sample and run files (HDF5, DESIGN.md §4), validated on read and written atomically.
+"""Sample and run files (HDF5, docs/model.md §7), validated on read and written atomically.
 
 Sample file: root attrs format="jaxdem-sample", version=1, dim, length, thickness,
 de_density; datasets particles/position, particles/radius, bonds/pairs; optional
-pores/center, pores/radius. We also write the optional attr `material_density` (ρ of the
-dense material that ρ_DE came from); readers treat it as optional.
+pores/center, pores/radius. We also write the optional attrs `material_density` (ρ of
+the dense material that ρ_DE came from) and `mean_radius` (r̄ of the dense sample);
+readers treat both as optional (r̄ = thickness/2 in 2D when absent).
 
-Run file: root attrs format="jaxdem-run", version=1, the run configuration, the sample's
-SHA-256, results; datasets history/*, optional snapshots/NNNN/*.
+Run file: root attrs format="jaxdem-run", version=1, the run configuration (with
+`loading_axis`), the sample's SHA-256, results; datasets history/*, optional
+snapshots/NNNN/*. In memory the face stresses are `stress_min`/`stress_max`; in the file
+they are named after the loading axis, `stress_xmin`/`stress_xmax` (or `stress_ymin`...).
 """
 
 from __future__ import annotations
@@ -27,8 +30,21 @@ SAMPLE_FORMAT = "jaxdem-sample"
 RUN_FORMAT = "jaxdem-run"
 VERSION = 1
 
-HISTORY_KEYS = ("time", "strain", "strain_rate", "stress_xmin", "stress_xmax", "stress",
-                "broken_ratio", "kinetic_energy", "strain_energy")
+HISTORY_KEYS = ("time", "strain", "strain_rate", "stress_min", "stress_max", "stress",
+                "broken_ratio", "kinetic_energy", "strain_energy")  # in memory
+FACE_KEYS = ("stress_min", "stress_max")
+
+
+def file_history_name(key: str, axis: str = "x") -> str:
+    """The dataset name of history `key` in a run file loaded along `axis`."""
+    return f"stress_{axis}{key[7:]}" if key in FACE_KEYS else key
+
+
+def memory_history_name(name: str) -> str:
+    """The in-memory key of a run file's history dataset `name` (inverse of the above)."""
+    if len(name) == 11 and name.startswith("stress_") and name[7] in "xyz" and name[8:] in ("min", "max"):
+        return "stress_" + name[8:]
+    return name
 
 
 @contextlib.contextmanager
@@ -106,6 +122,7 @@ def read_sample(path) -> Sample:
                 material_density=float(a["material_density"]) if "material_density" in a else None,
                 pore_center=pores_c,
                 pore_radius=pores_r,
+                mean_radius=float(a["mean_radius"]) if "mean_radius" in a else None,
             )
         except SampleError as e:
             raise SampleError(f"{path}: {e}") from None
@@ -127,6 +144,7 @@ def write_sample(sample: Sample, path, overwrite: bool = True) -> Path:
         f.attrs["de_density"] = sample.de_density
         if sample.material_density is not None:
             f.attrs["material_density"] = sample.material_density
+        f.attrs["mean_radius"] = sample.mean_radius
         f.create_dataset("particles/position", data=sample.position.astype(np.float64))
         f.create_dataset("particles/radius", data=sample.radius.astype(np.float64))
         f.create_dataset("bonds/pairs", data=sample.pairs.astype(np.int64))
@@ -136,7 +154,7 @@ def write_sample(sample: Sample, path, overwrite: bool = True) -> Path:
     return path
 
 
-def _attr_value(v):
+def attr_value(v):
     """HDF5-storable form of a config value (None → "none", dicts → JSON)."""
     if v is None:
         return "none"
@@ -145,6 +163,17 @@ def _attr_value(v):
     if isinstance(v, (bool, np.bool_)):
         return np.bool_(v)
     return v
+
+
+def write_history(group, history: dict, axis: str = "x") -> None:
+    """history/* datasets of a run (file or sweep group), named after the loading axis."""
+    for k, v in history.items():
+        group.create_dataset(f"history/{file_history_name(k, axis)}", data=np.asarray(v))
+
+
+def read_history(group) -> dict:
+    """The in-memory history of a run file or sweep group."""
+    return {memory_history_name(k): group["history"][k][...] for k in group["history"]}
 
 
 def write_run(path, attrs: dict, history: dict, snapshots: list | None = None) -> Path:
@@ -159,9 +188,8 @@ def write_run(path, attrs: dict, history: dict, snapshots: list | None = None) -
         f.attrs["format"] = RUN_FORMAT
         f.attrs["version"] = VERSION
         for k, v in attrs.items():
-            f.attrs[k] = _attr_value(v)
-        for k, v in history.items():
-            f.create_dataset(f"history/{k}", data=np.asarray(v))
+            f.attrs[k] = attr_value(v)
+        write_history(f, history, str(attrs.get("loading_axis", "x")))
         for n, snap in enumerate(snapshots or []):
             for k, v in snap.items():
                 f.create_dataset(f"snapshots/{n:04d}/{k}", data=np.asarray(v))
@@ -174,5 +202,5 @@ def read_run(path) -> tuple[dict, dict]:
         if _attr_str(f.attrs.get("format", "")) != RUN_FORMAT:
             raise ValueError(f"{path}: not a {RUN_FORMAT} file")
         attrs = {k: (_attr_str(v) if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-        hist = {k: f[f"history/{k}"][...] for k in f["history"]}
+        hist = read_history(f)
     return attrs, hist

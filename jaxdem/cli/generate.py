@@ -14,6 +14,10 @@ import json
 
 from jaxdem.io import read_sample, write_sample
 from jaxdem.sample.base import Sample
+from jaxdem.sample.dense import dense_with_report
+from jaxdem.sample.pores import STUDY_POPULATIONS, carve_pores_with_report
+from jaxdem.sample.replicate import replicate
+from jaxdem.viz.sample import plot_sample
 
 
 def summary(sample: Sample) -> dict:
@@ -41,7 +45,6 @@ def _finish(args, kind: str, sample: Sample, extra: dict) -> int:
 
 
 def _dense(args) -> int:
-    from jaxdem.sample.dense import dense_with_report
 
     if len(args.length) not in (1, 2):
         raise ValueError(f"--length takes one or two values (L or Lx Ly), got {len(args.length)}")
@@ -61,7 +64,6 @@ def parse_pore(text: str) -> tuple[float, float]:
 
 
 def _porous(args) -> int:
-    from jaxdem.sample.pores import STUDY_POPULATIONS, carve_pores_with_report
 
     pops = [parse_pore(p) for p in args.pore] if args.pore else STUDY_POPULATIONS
     sample, report = carve_pores_with_report(read_sample(args.dense), pops, allow_open=not args.closed,
@@ -71,7 +73,6 @@ def _porous(args) -> int:
 
 
 def _replicate(args) -> int:
-    from jaxdem.sample.replicate import replicate
 
     return _finish(args, "replicate", replicate(read_sample(args.cell), args.nx, args.ny),
                    {"nx": args.nx, "ny": args.ny})
@@ -121,8 +122,6 @@ def _plot(args) -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from jaxdem.plotting import plot_sample
 
     sample = read_sample(args.sample)
     ax = plot_sample(sample, beams=not args.no_beams)

@@ -1,0 +1,9 @@
+"""Files: samples and runs (HDF5, docs/model.md §7), atomic writes."""
+
+from jaxdem.io.files import (HISTORY_KEYS, RUN_FORMAT, SAMPLE_FORMAT, VERSION, atomic_path, attr_value,
+                             read_history, read_run, read_sample, sha256, write_history,
+                             write_run, write_sample)
+
+__all__ = ["HISTORY_KEYS", "RUN_FORMAT", "SAMPLE_FORMAT", "VERSION", "atomic_path", "attr_value",
+           "read_history",
+           "read_run", "read_sample", "sha256", "write_history", "write_run", "write_sample"]

@@ -1,0 +1,105 @@
+"""Loading of the tensile test: faces, the loading axis, the velocity program, the
+initial linear field, and the `Boundary` the engine runs with (docs/model.md §5–6).
+
+Along the loading axis (x by default) the low-face DEs hold u = 0 and the high-face DEs
+move with u(t) = ∫V dt; the other components and rotations stay free. The static
+protocol (V0) ramps V = V_max·½[1 − cos(πt/Δt_r)] for t ≤ Δt_r, then V_max (the study's
+eq. 17 misprints 2πt/Δt). With Δt_r = 0 the face moves at V_max from t = 0, which the
+linear (VL), heterogeneous (VH) and quasistatic protocols use together with a non-zero
+initial velocity field. V_max and the ramp time are traced, so all protocols share one
+compiled step.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxdem.engine.boundary import Boundary
+from jaxdem.engine.state import pytree_dataclass
+from jaxdem.sample.base import AXES, Sample, axis_index, faces
+from jaxdem.tensile import record as records
+from jaxdem.units import Units
+
+PROTOCOLS = ("static", "linear", "quasistatic", "heterogeneous")
+ALIASES = {"v0": "static", "vl": "linear", "vh": "heterogeneous"}  # the study's names
+
+
+def check_protocol(name: str) -> str:
+    """The protocol's name (V0, VL, VH accepted for static, linear, heterogeneous)."""
+    name = ALIASES.get(str(name).lower(), name)
+    if name not in PROTOCOLS:
+        raise ValueError(f"unknown protocol {name!r}; choose one of {', '.join(PROTOCOLS)} "
+                         "(or V0, VL, VH)")
+    return name
+
+
+def check_axis(sample: Sample, axis) -> int:
+    """The loading axis as an index, refusing one the sample does not have."""
+    a = axis_index(axis)
+    if not 0 <= a < sample.dim:
+        raise ValueError(f"loading axis {axis!r} does not exist in a {sample.dim}D sample "
+                         f"(choose one of {', '.join(AXES[:sample.dim])})")
+    return a
+
+
+def boundary_motion(t, v_max, ramp_time):
+    """(U(t), V(t)): the high face's displacement and velocity (any consistent units)."""
+    tr = jnp.maximum(ramp_time, jnp.finfo(jnp.asarray(t).dtype).tiny)
+    s = jnp.pi * jnp.minimum(t, tr) / tr
+    ramping = t < ramp_time
+    V = jnp.where(ramping, 0.5 * v_max * (1.0 - jnp.cos(s)), v_max)
+    U = jnp.where(ramping, v_max * (0.5 * t - 0.5 * tr / jnp.pi * jnp.sin(s)),
+                  v_max * (t - 0.5 * ramp_time))
+    return U, V
+
+
+@pytree_dataclass
+class Drive:
+    """The velocity program's traced parameters [SI]: v_max [m/s], ramp_time [s]."""
+
+    v_max: object
+    ramp_time: object
+
+
+def ramp_program(t, drive: Drive, units: Units):
+    """`boundary_motion` in internal units (a `Boundary.program`)."""
+    c = lambda x: jnp.asarray(x, t.dtype)  # noqa: E731
+    return boundary_motion(t, c(drive.v_max) / units.velocity, c(drive.ramp_time) / units.time)
+
+
+def make_boundary(sample: Sample, units: Units, *, axis="x", v_max: float = 0.0,
+                  ramp_time: float = 0.0, n_particles: int | None = None) -> Boundary:
+    """The tensile test's `Boundary` for `sample` along `axis`, padded with free DEs to
+    `n_particles` (batches). Refuses a sample too short along the axis."""
+    a = check_axis(sample, axis)
+    low, high = faces(sample, a)
+    if np.any(low & high):
+        raise ValueError(f"the sample is too short along {AXES[a]}: some DEs are in both faces")
+    n = sample.n_particles if n_particles is None else int(n_particles)
+    pad = lambda m: jnp.asarray(np.concatenate([m, np.zeros(n - m.size, bool)]))  # noqa: E731
+    L = units.length
+    ext = sample.extent() / L
+    other = [k for k in range(sample.dim) if k != a]
+    section = float(np.prod(ext[other])) * (sample.thickness / L if sample.dim == 2 else 1.0)
+    probe = records.Probe(low=pad(low), high=pad(high), section=section, length=float(ext[a]))
+    return Boundary(fixed=pad(low | high), moving=pad(high), axis=a,
+                    drive=Drive(v_max=v_max, ramp_time=ramp_time), probe=probe,
+                    program=ramp_program, record=records.record)
+
+
+def section_area(sample: Sample, axis) -> float:
+    """S0: t · (the other extent) in 2D, the product of the other two extents in 3D [m²]."""
+    a = check_axis(sample, axis)
+    ext = sample.extent()
+    other = float(np.prod([ext[k] for k in range(sample.dim) if k != a]))
+    return other * sample.thickness if sample.dim == 2 else other
+
+
+def linear_field(x0: np.ndarray, v_max: float, axis: int = 0) -> np.ndarray:
+    """VL (eq. 18): v_a = V_max (x_a − min)/(max − min) along the axis, 0 elsewhere
+    (same units as v_max)."""
+    x = x0[:, axis]
+    v = np.zeros_like(x0)
+    v[:, axis] = v_max * (x - x.min()) / (x.max() - x.min())
+    return v

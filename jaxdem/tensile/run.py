@@ -1,0 +1,336 @@
+"""The dynamic uniaxial tensile test (docs/model.md §5) as one call: `tensile_test(sample, ...)`.
+
+`prepare` checks the inputs and derives ρ_DE, Δt (refusing unstable fractions), the
+equilibrium time from a static solve, the face velocity, the step limit and the
+protocol's initial field: a `Plan`. `tensile_test` runs a plan with the engine's chunk
+driver until the sample is broken or a user limit is reached; `summarize` turns the
+history into a `TensileResult` — the same function for single runs and batch members
+(`jaxdem.tensile.batch`). `write_run_file` stores it (docs/model.md §7).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxdem import defaults, dims
+from jaxdem.engine import driver
+from jaxdem.engine.state import BeamParams, Params, State, make_geometry, rest_state
+from jaxdem.io import files as io
+from jaxdem.sample.base import AXES, Sample
+from jaxdem.statics import stability
+from jaxdem.tensile import analysis, protocols, static as statics
+from jaxdem.tensile.loading import check_axis, check_protocol, linear_field, make_boundary
+from jaxdem.units import Units
+
+EQUILIBRIUM_TRANSITS = defaults.EQUILIBRIUM_TRANSITS
+
+
+@dataclasses.dataclass
+class TensileResult:
+    history: dict  # SI arrays (T,): time, strain, strain_rate, stress_min, stress_max, stress, ...
+    scalars: dict  # uts, strain_at_uts, ..., wall_time_s
+    config: dict  # every parameter of the run
+    state: State  # final state (internal units)
+    units: Units
+    snapshots: list = dataclasses.field(default_factory=list)  # kept states (sweeps)
+    sample: Sample | None = None
+    fragments: dict | None = None  # set by the sweeps
+    batch: int | None = None  # the sweep batch it ran in
+
+
+def _positive(name, value):
+    v = float(value)
+    if not math.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return v
+
+
+def check_beam(beam: BeamParams) -> BeamParams:
+    _positive("beam Young's modulus", beam.young)
+    _positive("beam radius ratio", beam.radius_ratio)
+    _positive("beam strength", beam.strength)
+    nu = float(beam.poisson)
+    if not (math.isfinite(nu) and -1.0 < nu < 0.5):
+        raise ValueError(f"beam Poisson ratio must lie in (-1, 0.5), got {beam.poisson!r}")
+    return beam
+
+
+def de_density(sample: Sample, density: float | None) -> float:
+    """ρ_DE for a dense-material density ρ (None: the sample's own ρ_DE) [kg/m³]."""
+    if density is None:
+        return sample.de_density
+    rho = _positive("density", density)
+    if sample.material_density is not None:
+        return sample.de_density * rho / sample.material_density
+    return rho * sample.volume / sample.de_volume.sum()  # a foreign file: taken as dense
+
+
+def record_stride(n_steps: int) -> int:
+    """A power of two giving about TARGET_RECORDS records (few distinct compilations)."""
+    return 1 << max(0, math.ceil(math.log2(max(1.0, n_steps / defaults.TARGET_RECORDS))))
+
+
+def initial_velocity(protocol: str, sample: Sample, units: Units, v_max: float,
+                     static: statics.StaticResult, *, beam: BeamParams | None = None,
+                     de_density: float | None = None,
+                     dt_fraction: float = defaults.DT_FRACTION,
+                     precision: str = "float64", info: dict | None = None, axis="x",
+                     backend: str = defaults.BACKEND):
+    """(v (N, dim), spin) of the protocol at t = 0, internal units.
+
+    heterogeneous needs `beam` and `de_density` (its preliminary run); its force-balance
+    diagnostics go into `info` (a dict) when given.
+    """
+    protocol = check_protocol(protocol)
+    a = check_axis(sample, axis)
+    n = sample.n_particles
+    d = dims.of(sample.dim)
+    if protocol == "static":
+        return np.zeros((n, sample.dim)), np.asarray(d.zero_spin(n, np.float64))
+    if protocol == "linear":
+        return (linear_field(sample.position, v_max, a) / units.velocity,
+                np.asarray(d.zero_spin(n, np.float64)))
+    if protocol == "quasistatic":  # V_max × the static field per unit face displacement
+        f = protocols.quasistatic_field(sample, beam, static)
+        return v_max * f.velocity / units.velocity, v_max * f.spin * units.time
+    # heterogeneous: the study's preliminary run at 0.01 m/s (eq. 19)
+    beam = BeamParams() if beam is None else beam
+    rho_de = sample.de_density if de_density is None else de_density
+    f = protocols.heterogeneous_field(sample, beam, rho_de, dt_fraction=dt_fraction,
+                                      precision=precision, axis=a, backend=backend)
+    if info is not None:
+        info.update(protocols.diagnostic_scalars(f))
+    return v_max * f.velocity / units.velocity, v_max * f.spin * units.time
+
+
+@dataclasses.dataclass
+class Plan:
+    """One prepared tensile run (host side): everything derived before the first step.
+    Times [s], rates [1/s], SI throughout; v0, w0 the protocol's initial field; length:
+    the extent along the loading axis."""
+
+    sample: Sample
+    strain_rate: float
+    protocol: str
+    beam: BeamParams
+    density: float | None
+    de_density: float
+    dt: float
+    dt_critical: float
+    static: statics.StaticResult
+    t_eq: float
+    wave_speed: float
+    length: float
+    rho: float
+    ramp_time: float
+    v_max: float
+    n_limit: int
+    max_strain: float
+    max_steps: int | None
+    max_time: float | None
+    dt_fraction: float
+    v0: np.ndarray  # (N, dim) [m/s]
+    w0: np.ndarray  # spin [rad/s]
+    field_info: dict
+    axis: int = 0
+    backend: str = defaults.BACKEND
+    label: str = ""
+
+    def stop_window(self, stride: int) -> int:
+        """Records in one t_eq (at least 10): the broken-sample rule's averaging window."""
+        return max(10, math.ceil(self.t_eq / (stride * self.dt)))
+
+    def units(self) -> Units:
+        return Units.for_sample(self.sample.mean_radius, self.sample.de_density)
+
+    def engine_inputs(self, units: Units, dtype, n_particles=None, n_bonds=None):
+        """(state at rest with the initial field, params, boundary) in internal units,
+        padded to `n_particles` DEs and `n_bonds` bonds (batches)."""
+        s = self.sample
+        n = s.n_particles if n_particles is None else n_particles
+        m = s.n_bonds if n_bonds is None else n_bonds
+        v = np.zeros((n, s.dim))
+        w = np.zeros((n,) + np.shape(self.w0)[1:])
+        v[:s.n_particles], w[:s.n_particles] = self.v0 / units.velocity, self.w0 * units.time
+        params = Params(beam=self.beam, de_density=self.de_density, dt=self.dt)
+        boundary = make_boundary(s, units, axis=self.axis, v_max=self.v_max,
+                                 ramp_time=self.ramp_time, n_particles=n)
+        return v, w, jnp.arange(m) < s.n_bonds, params, boundary
+
+    def stop_rule(self, stride: int, stop="broken"):
+        """history -> reason | None: "broken" (`analysis.broken_stop`, tensile_test's
+        rule), "vanished" (`analysis.vanished_stop`, the sweeps') or a callable."""
+        settle = self.stop_window(stride)
+        if stop == "broken":
+            return lambda h: analysis.broken_stop(h, settle=settle)
+        if stop == "vanished":
+            return lambda h: analysis.vanished_stop(h, settle=settle)
+        if callable(stop):
+            return stop
+        raise ValueError(f"unknown stop rule {stop!r}; choose broken, vanished or a callable")
+
+
+def prepare(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "static",
+            beam: BeamParams = BeamParams(), density: float | None = None,
+            breaking: bool = True, max_strain: float | None = None,
+            max_steps: int | None = None, max_time: float | None = None,
+            dt_fraction: float = defaults.DT_FRACTION, precision: str = "float64",
+            ramp_time: float | None = None, axis=defaults.LOADING_AXIS,
+            backend: str = defaults.BACKEND, label: str = "") -> Plan:
+    """Check the inputs and derive ρ_DE, Δt, the static E, t_eq, the ramp, V_max, the step
+    limit and the protocol's initial field (arguments as `tensile_test`)."""
+    dims.of(sample.dim)  # refuse a dimension not implemented, before any work
+    protocol = check_protocol(protocol)
+    a = check_axis(sample, axis)
+    rate = _positive("strain rate", strain_rate)
+    beam = check_beam(beam)
+    rho_de = de_density(sample, density)
+    if max_strain is None:
+        max_strain = 5e-3 if breaking else 3e-4
+    max_strain = _positive("max strain", max_strain)
+    if max_steps is not None and int(max_steps) < 1:
+        raise ValueError(f"max steps must be >= 1, got {max_steps!r}")
+    young, lam = float(beam.young), float(beam.radius_ratio)
+    dt, dtc = stability.time_step(sample, young, lam, rho_de, dt_fraction)
+    static = statics.tensile(sample, young, lam, axis=a)
+    length = float(sample.extent()[a])
+    rho = rho_de * sample.de_volume.sum() / sample.volume
+    c0 = math.sqrt(static.young / rho)
+    t_eq = EQUILIBRIUM_TRANSITS * length / c0
+    if ramp_time is None:
+        ramp_time = t_eq if protocol == "static" else 0.0
+    elif protocol != "static" and ramp_time:
+        raise ValueError(f"a velocity ramp applies to the static protocol only, not {protocol!r}")
+    v_max = rate * length
+    t_limit = max_strain / rate + 0.5 * ramp_time
+    if max_time is not None:
+        t_limit = min(t_limit, _positive("max time", max_time))
+    n_limit = math.ceil(t_limit / dt)
+    if max_steps is not None:
+        n_limit = min(n_limit, int(max_steps))
+    units = Units.for_sample(sample.mean_radius, sample.de_density)
+    info: dict = {}
+    v0, w0 = initial_velocity(protocol, sample, units, v_max, static, beam=beam,
+                              de_density=rho_de, dt_fraction=dt_fraction,
+                              precision=precision, info=info, axis=a, backend=backend)
+    return Plan(sample=sample, strain_rate=rate, protocol=protocol, beam=beam, density=density,
+                de_density=rho_de, dt=dt, dt_critical=dtc, static=static, t_eq=t_eq,
+                wave_speed=c0, length=length, rho=rho, ramp_time=float(ramp_time), v_max=v_max,
+                n_limit=int(n_limit), max_strain=max_strain, max_steps=max_steps,
+                max_time=max_time, dt_fraction=float(dt_fraction),
+                v0=np.asarray(v0) * units.velocity, w0=np.asarray(w0) / units.time,
+                field_info=info, axis=a, backend=backend, label=label)
+
+
+def summarize(plan: Plan, chunks: list[dict], state: State, reason: str, cfg: driver.Config, *,
+              compile_time_s: float, run_time_s: float, lane_steps: int, wall_time_s: float,
+              snapshots: list | None = None) -> TensileResult:
+    """The TensileResult of a plan's run: the history cut at the step limit, the scalars
+    (UTS, moduli, timings, equilibrium and VH diagnostics) and the full configuration.
+    step_time_s: engine seconds per step of one lane (a batch shares its time over its
+    lanes)."""
+    stride = cfg.stride
+    hist = {key: np.concatenate([c[key] for c in chunks]) for key in chunks[0]}
+    keep = np.arange(1, hist["time"].size + 1) * stride <= max(plan.n_limit, stride)
+    if reason == "max_steps" and not keep.all():  # trim the last chunk's overshoot
+        hist = {key: v[keep] for key, v in hist.items()}
+    n_steps = hist["time"].size * stride
+    if reason == "max_steps":
+        reason = ("max_steps" if plan.max_steps is not None and plan.n_limit == int(plan.max_steps)
+                  else "limit")
+    st = plan.static
+    scalars = dict(analysis.peak(hist), apparent_modulus=analysis.apparent_modulus(hist),
+                   broken_ratio=float(hist["broken_ratio"][-1]), n_steps=int(n_steps),
+                   dt=plan.dt, dt_critical=plan.dt_critical, static_young=st.young,
+                   static_poisson=st.poisson, t_eq=plan.t_eq, wave_speed=plan.wave_speed,
+                   compile_time_s=compile_time_s, step_time_s=run_time_s / max(lane_steps, 1),
+                   wall_time_s=wall_time_s, stop_reason=reason)
+    scalars.update(analysis.equilibrium_scalars(hist, scalars, lx=plan.length, density=plan.rho,
+                                                young=st.young, t_eq=plan.t_eq))
+    scalars.update(plan.field_info)
+    b, s = plan.beam, plan.sample
+    config = dict(strain_rate=plan.strain_rate, protocol=plan.protocol, loading_axis=AXES[plan.axis],
+                  beam_young=float(b.young), beam_poisson=float(b.poisson),
+                  beam_radius_ratio=float(b.radius_ratio), beam_strength=float(b.strength),
+                  density=plan.density, de_density=plan.de_density, breaking=bool(cfg.breaking),
+                  max_strain=plan.max_strain, max_steps=plan.max_steps, max_time=plan.max_time,
+                  dt_fraction=plan.dt_fraction, precision=cfg.precision, record_every=stride,
+                  ramp_time=plan.ramp_time, backend=cfg.backend, reduction=cfg.reduction,
+                  energies=cfg.energies, v_max=plan.v_max, n_particles=s.n_particles,
+                  n_bonds=s.n_bonds, label=plan.label)
+    return TensileResult(history=hist, scalars=scalars, config=config, state=state,
+                         units=cfg.units, snapshots=snapshots or [], sample=s)
+
+
+def config_for(plans: list[Plan], *, breaking: bool, precision: str, backend: str,
+               reduction: str, energies: bool, record_every: int | None = None,
+               records: int | None = None) -> driver.Config:
+    """The engine Config that `plans` share: tensile_test's stride rule for the largest
+    step limit, RECORDS_PER_CHUNK records per chunk."""
+    n = max(p.n_limit for p in plans)
+    stride = int(record_every) if record_every else record_stride(n)
+    return driver.Config(units=plans[0].units(), stride=stride,
+                         records=int(records) if records else defaults.RECORDS_PER_CHUNK,
+                         breaking=breaking, backend=backend, reduction=reduction,
+                         precision=precision, energies=energies)
+
+
+def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "static",
+                 beam: BeamParams = BeamParams(), density: float | None = None,
+                 breaking: bool = True, max_strain: float | None = None,
+                 max_steps: int | None = None, max_time: float | None = None,
+                 dt_fraction: float = defaults.DT_FRACTION,
+                 precision: str = "float64", record_every: int | None = None,
+                 ramp_time: float | None = None, axis=defaults.LOADING_AXIS,
+                 backend: str = defaults.BACKEND, reduction: str = defaults.REDUCTION,
+                 stop_when_broken: bool = True, energies: bool = True,
+                 progress: bool = False) -> TensileResult:
+    """Dynamic uniaxial tension of `sample` along `axis` ("x" or "y" in 2D).
+
+    strain_rate: ε̇ = V_max/L [1/s]; protocol: static | linear | quasistatic |
+    heterogeneous (or V0, VL, VH); beam: beam parameters [SI]; density: macroscopic
+    density of the dense material [kg/m³] (None: the sample's ρ_DE); max_strain: stop at
+    this strain (default 5e-3, 3e-4 without breaking); max_steps / max_time [s]: further
+    limits; dt_fraction: Δt/Δt_c; record_every: steps per history record (default:
+    ≈ 2000 records); ramp_time: the static protocol's rise time [s] (default t_eq);
+    backend: "auto" | "jax" | "native" (`jaxdem.engine.backends`); reduction: the JAX
+    step's "table" or "segment_sum"; energies: record the strain energy (one extra bond
+    pass per record; False records zeros).
+    """
+    wall0 = time.perf_counter()
+    plan = prepare(sample, strain_rate=strain_rate, protocol=protocol, beam=beam,
+                   density=density, breaking=breaking, max_strain=max_strain,
+                   max_steps=max_steps, max_time=max_time, dt_fraction=dt_fraction,
+                   precision=precision, ramp_time=ramp_time, axis=axis, backend=backend)
+    cfg = config_for([plan], breaking=breaking, precision=precision, backend=backend,
+                     reduction=reduction, energies=energies, record_every=record_every)
+    geo = make_geometry(sample, cfg.units, cfg.dtype)
+    v, w, intact, params, boundary = plan.engine_inputs(cfg.units, cfg.dtype)
+    state = dataclasses.replace(rest_state(geo, cfg.dtype), v=jnp.asarray(v, cfg.dtype),
+                                omega=jnp.asarray(w, cfg.dtype))
+    state = driver.initial_state(state, geo, params, cfg)
+    rule = plan.stop_rule(cfg.stride) if stop_when_broken and breaking else None
+    traj = driver.simulate(state, geo, params, boundary, cfg, plan.n_limit,
+                           stop=None if rule is None else (lambda h, s: rule(h)), progress=progress)
+    return summarize(plan, [traj.history], traj.state, traj.stop_reason, cfg,
+                     compile_time_s=traj.compile_time_s, run_time_s=traj.run_time_s,
+                     lane_steps=traj.n_steps, wall_time_s=time.perf_counter() - wall0)
+
+
+def write_run_file(result: TensileResult, path, sample_path=None, sample_sha256=None) -> None:
+    """Write `result` as a run file (docs/model.md §7), atomically."""
+    from jaxdem import __version__
+    attrs = dict(result.config)
+    attrs.update(result.scalars)
+    attrs["sample_file"] = str(sample_path) if sample_path else "embedded"
+    attrs["sample_sha256"] = sample_sha256 or (io.sha256(sample_path) if sample_path else "")
+    attrs["package_version"] = __version__
+    snaps = [dict(displacement=np.asarray(result.state.u) * result.units.length,
+                  rotation=np.asarray(result.state.rot),
+                  bond_alive=np.asarray(result.state.intact))]
+    io.write_run(path, attrs, result.history, snapshots=snaps)

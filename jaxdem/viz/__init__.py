@@ -1,0 +1,1 @@
+"""Figures: samples (`sample`) and runs and sweeps (`run`)."""
