@@ -15,12 +15,11 @@ import pytest
 import jaxdem  # noqa: F401  (x64)
 from calibration.driver import Targets, calibrate
 from jaxdem import defaults, io, sample as samples
-from jaxdem.engine import native
 from jaxdem.statics import stability
 from jaxdem.tensile import batch, run as tensile, static as statics, sweeps as sw
 REF = json.loads((Path(__file__).parent / "data" / "regression.json").read_text())
 RTOL = 1e-10
-needs_native = pytest.mark.skipif(not native.available(), reason="no C++ compiler: native backend unavailable")
+needs_native = pytest.mark.native
 
 
 def _sample(name):

@@ -49,7 +49,8 @@ def _fire(x, v, dt, alpha, npos, r, box, pi, pj, pmask, ftol, max_steps):
 
     def force(x):
         d = x[pj] - x[pi]
-        d = d - box * jnp.round(d / box)  # minimum image
+        b = box[None, :]
+        d = d - b * jnp.round(d / b)  # minimum image
         dist = jnp.sqrt(jnp.maximum((d * d).sum(1), 1e-30))
         ov = jnp.where(pmask, r[pi] + r[pj] - dist, 0.0)
         fv = d * (jnp.maximum(ov, 0.0) / dist)[:, None]  # force on j
@@ -59,7 +60,7 @@ def _fire(x, v, dt, alpha, npos, r, box, pi, pj, pmask, ftol, max_steps):
     def cond(c):
         it, x, v, f, dt, alpha, npos = c
         moved = jnp.sqrt(jnp.max(((x - xref) ** 2).sum(1)))
-        frms = jnp.sqrt((f * f).sum() / jnp.maximum((r > 0).sum(), 1))
+        frms = jnp.sqrt((f * f).sum() / jnp.maximum((r > 0).sum(), 1).astype(f.dtype))
         return (it < max_steps) & (frms >= ftol) & (moved < 0.5 * SKIN)
 
     def body(c):
@@ -81,7 +82,7 @@ def _fire(x, v, dt, alpha, npos, r, box, pi, pj, pmask, ftol, max_steps):
 
     c = (0, x, v, force(x), dt, alpha, npos)
     it, x, v, f, dt, alpha, npos = jax.lax.while_loop(cond, body, c)
-    frms = jnp.sqrt((f * f).sum() / jnp.maximum((r > 0).sum(), 1))
+    frms = jnp.sqrt((f * f).sum() / jnp.maximum((r > 0).sum(), 1).astype(f.dtype))
     return x, v, dt, alpha, npos, it, frms
 
 
