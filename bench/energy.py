@@ -15,8 +15,8 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, "tests")
-from test_integrate import _energy_error  # noqa: E402  (one definition of the experiment)
+sys.path.insert(0, "tests/engine")
+from test_driver import _energy_error  # noqa: E402  (one definition of the experiment)
 
 
 def main(argv=None):

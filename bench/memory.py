@@ -3,7 +3,7 @@
     python bench/memory.py                     # embedded dense sample (≈ 2.3 k DE)
     python bench/memory.py --sample 26k --steps 100 300 1000
 
-For n steps of `integrate.step` in a `lax.scan`, XLA's own buffer assignment
+For n steps of `jaxdem.engine.step.step` in a `lax.scan`, XLA's own buffer assignment
 (`compiled.memory_analysis()`: arguments + outputs + temporaries, exact for the compiled
 program, no sampling) is reported for: the forward run; d(final strain energy)/dE_B by
 reverse mode (`jax.grad`, stores every step's residuals); the same with the scan body
@@ -22,10 +22,15 @@ import jax
 import jax.numpy as jnp
 
 import jaxdem  # noqa: F401
-from jaxdem import forces, integrate, io, stability
+from jaxdem import io
+from jaxdem.engine import driver, forces
+from jaxdem.engine.beam import coefficients
+from jaxdem.engine.boundary import free
+from jaxdem.engine.step import refresh_forces, step as jax_step
+from jaxdem.statics import stability
 from jaxdem.defaults import sample_path
 from jaxdem.sample import triangular_lattice
-from jaxdem.state import BeamParams, Params, make_geometry, rest_state
+from jaxdem.engine.state import BeamParams, Params, make_geometry, rest_state
 from jaxdem.units import Units
 
 
@@ -33,25 +38,26 @@ def setup(kind):
     s = (io.read_sample(sample_path("dense")) if kind == "dense"
          else triangular_lattice(162, 162) if kind == "26k" else io.read_sample(kind))
     units = Units.for_sample(s.mean_radius, s.de_density)
-    cfg = integrate.Config(units=units, breaking=False)
+    cfg = driver.Config(units=units, breaking=False)
     geo = make_geometry(s, units)
     b = BeamParams()
     dt, _ = stability.time_step(s, b.young, b.radius_ratio, s.de_density)
     st = rest_state(geo)
-    st = dataclasses.replace(st, v=st.v.at[:, 0].set(1e-3 * geo.x0[:, 0] / geo.lx))
+    lx = float(s.extent()[0] / units.length)
+    st = dataclasses.replace(st, v=st.v.at[:, 0].set(1e-3 * geo.x0[:, 0] / lx))
     return s, units, cfg, geo, dt, st
 
 
 def make_loss(geo, cfg, st0, n, s, dt, checkpoint):
     def loss(young):
         p = Params(beam=BeamParams(young=young), de_density=s.de_density, dt=dt)
-        coef = integrate.coefficients(p, geo, cfg.units, cfg.dtype)
-        st = integrate.refresh_forces(st0, geo, coef, cfg)
-        body = lambda c, _: (integrate.step(c, geo, coef, cfg), None)  # noqa: E731
+        coef = coefficients(p, geo, cfg.units, cfg.dtype)
+        st = refresh_forces(st0, geo, coef, cfg)
+        body = lambda c, _: (jax_step(c, geo, coef, free(geo.n_particles), cfg), None)  # noqa: E731
         if checkpoint:
             body = jax.checkpoint(body)
         st, _ = jax.lax.scan(body, st, None, length=n)
-        return forces.strain_energy(st.u, st.theta, st.intact, geo, coef)
+        return forces.strain_energy(st.u, st.rot, st.intact, geo, coef)
     return loss
 
 

@@ -36,10 +36,15 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxdem  # noqa: F401  (float64)
-from jaxdem import forces, integrate, io, stability
+from jaxdem import io
+from jaxdem.engine import driver, forces
+from jaxdem.engine.beam import coefficients
+from jaxdem.engine.boundary import free
+from jaxdem.engine.step import refresh_forces, step as jax_step
+from jaxdem.statics import stability
 from jaxdem.defaults import sample_path
 from jaxdem.sample import triangular_lattice
-from jaxdem.state import BeamParams, Params, make_geometry, rest_state
+from jaxdem.engine.state import BeamParams, Params, make_geometry, rest_state
 from jaxdem.units import Units
 
 BEAM = BeamParams()
@@ -49,8 +54,8 @@ def free_system(sample, precision="float64", amp=0.01, seed=0, spin=False):
     """Every DE free; random displacements [r̄], velocities and spins (internal units);
     spin=False removes the rigid-body motion."""
     units = Units.for_sample(sample.mean_radius, sample.de_density)
-    dtype = integrate.DTYPES[precision]
-    geo = make_geometry(sample, units, dtype, constrain=False)
+    dtype = driver.DTYPES[precision]
+    geo = make_geometry(sample, units, dtype)
     k = jax.random.split(jax.random.PRNGKey(seed), 3)
     n = sample.n_particles
     st = dataclasses.replace(rest_state(geo, dtype),
@@ -67,10 +72,10 @@ def without_rigid_motion(st, geo, sample, units):
     """Remove the net momentum and the net angular momentum (about the centre of mass).
 
     A free lattice that spins as a whole turns by more than π within 1e6 steps; the chord
-    rotation β is wrapped to (−π, π] (DESIGN §2), so φ = θ − β then jumps by 2π and the
+    rotation β is wrapped to (−π, π] (docs/model.md §3), so φ = θ − β then jumps by 2π and the
     bond energy explodes — the model is not meant for finite rigid rotations."""
     p = Params(beam=BEAM, de_density=sample.de_density, dt=1.0)
-    coef = integrate.coefficients(p, geo, units, st.u.dtype)
+    coef = coefficients(p, geo, units, st.u.dtype)
     m, J = coef.mass, coef.inertia
     x = geo.x0 + st.u
     xc = jnp.sum(m[:, None] * x, axis=0) / jnp.sum(m)
@@ -85,17 +90,17 @@ def without_rigid_motion(st, geo, sample, units):
 def energy_run(sample, fraction, steps, precision="float64", records=1000, spin=False):
     units, geo, st, dtc = free_system(sample, precision, spin=spin)
     stride = max(1, steps // records)
-    cfg = integrate.Config(units=units, stride=stride, records=min(records, 100),
+    cfg = driver.Config(units=units, stride=stride, records=min(records, 100),
                            breaking=False, precision=precision)
     p = Params(beam=BEAM, de_density=sample.de_density, dt=fraction * dtc)
-    st = integrate.initial_state(st, geo, p, cfg)
-    coef = integrate.coefficients(integrate.as_params(p), geo, units, cfg.dtype)
-    m0 = integrate.measure(st, geo, coef, cfg, jnp.asarray(geo.n_bonds, cfg.dtype))
+    st = driver.initial_state(st, geo, p, cfg)
+    coef = coefficients(driver.as_params(p), geo, units, cfg.dtype)
+    m0 = driver.measure(st, geo, coef, free(geo.n_particles), cfg, jnp.asarray(geo.n_bonds, cfg.dtype))
     e0 = float(m0["kinetic_energy"] + m0["strain_energy"])
     t0 = time.perf_counter()
     try:
-        tr = integrate.simulate(st, geo, p, cfg, steps)
-    except integrate.NonFiniteError as err:
+        tr = driver.simulate(st, geo, p, free(geo.n_particles), cfg, steps)
+    except driver.NonFiniteError as err:
         return dict(fraction=fraction, precision=precision, spin=spin, steps=steps,
                     wall_s=time.perf_counter() - t0, drift=float("nan"),
                     fluctuation=float("nan"), max_error=float("inf"), max_abs_theta=float("nan"),
@@ -106,7 +111,7 @@ def energy_run(sample, fraction, steps, precision="float64", records=1000, spin=
     t = h["time"] / h["time"][-1]
     fit = np.polyfit(t, e, 1)
     return dict(fraction=fraction, precision=precision, spin=spin, steps=tr.n_steps, wall_s=wall,
-                max_abs_theta=float(jnp.abs(tr.state.theta).max()),
+                max_abs_theta=float(jnp.abs(tr.state.rot).max()),
                 drift=float(fit[0]), fluctuation=float(np.abs(e - np.polyval(fit, t)).max()),
                 max_error=float(np.abs(e).max()), series=e[:: max(1, e.size // 400)].tolist())
 
@@ -114,12 +119,12 @@ def energy_run(sample, fraction, steps, precision="float64", records=1000, spin=
 def stays_bounded(units, geo, st, sample, dt, steps=20_000):
     """Energy below 10 × E(0) for `steps` steps (near the limit a bounded run's true
     energy swings away from E(0) — Verlet keeps a shadow energy — but by far less)."""
-    cfg = integrate.Config(units=units, stride=steps // 100, records=100, breaking=False)
+    cfg = driver.Config(units=units, stride=steps // 100, records=100, breaking=False)
     p = Params(beam=BEAM, de_density=sample.de_density, dt=dt)
-    s0 = integrate.initial_state(st, geo, p, cfg)
+    s0 = driver.initial_state(st, geo, p, cfg)
     try:
-        tr = integrate.simulate(s0, geo, p, cfg, steps)
-    except integrate.NonFiniteError:
+        tr = driver.simulate(s0, geo, p, free(geo.n_particles), cfg, steps)
+    except driver.NonFiniteError:
         return False
     e = tr.history["kinetic_energy"] + tr.history["strain_energy"]
     return bool(np.all(np.isfinite(e)) and e.max() < 10.0 * e[0])
@@ -157,14 +162,14 @@ def edge(sample, fractions=(0.9, 0.95, 0.98, 0.99, 0.999, 1.001), steps=20_000):
         units, geo, st, _ = free_system(sample, amp=0.003)
         st = dataclasses.replace(st, u=scale * st.u, v=scale * st.v, omega=scale * st.omega)
         for f in fractions:
-            cfg = integrate.Config(units=units, stride=steps // 200, records=200, breaking=False)
+            cfg = driver.Config(units=units, stride=steps // 200, records=200, breaking=False)
             p = Params(beam=BEAM, de_density=sample.de_density, dt=f * limit)
             try:
-                tr = integrate.simulate(integrate.initial_state(st, geo, p, cfg), geo, p, cfg, steps)
+                tr = driver.simulate(driver.initial_state(st, geo, p, cfg), geo, p, free(geo.n_particles), cfg, steps)
                 e = tr.history["kinetic_energy"] + tr.history["strain_energy"]
                 rows.append(dict(amplitude=scale, of_limit=f, max_growth=float(e.max() / e[0]),
                                  non_finite_step=None))
-            except integrate.NonFiniteError as err:
+            except driver.NonFiniteError as err:
                 step = int(str(err).split("by step ")[1].split()[0])
                 rows.append(dict(amplitude=scale, of_limit=f, max_growth=float("inf"),
                                  non_finite_step=step))
@@ -173,16 +178,16 @@ def edge(sample, fractions=(0.9, 0.95, 0.98, 0.99, 0.999, 1.001), steps=20_000):
 
 def gradient(sample, steps=10_000):
     units, geo, st0, dtc = free_system(sample, amp=0.003)
-    cfg = integrate.Config(units=units, breaking=False)
+    cfg = driver.Config(units=units, breaking=False)
     dt = 0.15 * dtc
 
     def energy(young, rho, checkpoint=False):
         p = Params(beam=BeamParams(young=young), de_density=rho, dt=dt)
-        coef = integrate.coefficients(p, geo, units, jnp.float64)
-        s = integrate.refresh_forces(st0, geo, coef, cfg)
-        body = lambda c, _: (integrate.step(c, geo, coef, cfg), None)  # noqa: E731
+        coef = coefficients(p, geo, units, jnp.float64)
+        s = refresh_forces(st0, geo, coef, cfg)
+        body = lambda c, _: (jax_step(c, geo, coef, free(geo.n_particles), cfg), None)  # noqa: E731
         s, _ = jax.lax.scan(jax.checkpoint(body) if checkpoint else body, s, None, length=steps)
-        return forces.strain_energy(s.u, s.theta, s.intact, geo, coef)
+        return forces.strain_energy(s.u, s.rot, s.intact, geo, coef)
 
     y, r = jnp.float64(BEAM.young), jnp.float64(sample.de_density)
     f = jax.jit(energy)

@@ -9,9 +9,10 @@
     XLA_FLAGS=--xla_force_host_platform_device_count=2 python bench/step.py --sharded off on
 
 Variants: size (triangular lattices of ≈ 2 k, 26 k, 100 k DE, or a sample), float64 /
-float32 (displacement form), reduction by `segment_sum` (scatter) or by the padded
-per-particle table (gather), breaking on / off, and a batch of B identical members under
-`jax.vmap` of `integrate._chunk` (B = 1: the plain jitted chunk). Each variant is
+float32 (displacement form), the engine (`--reduction native`: the compiled kernel,
+backend "native"; `table` / `segment_sum`: the JAX backend with that reduction),
+breaking on / off, and a batch of B identical members under `jax.vmap` of the driver's
+chunk (B = 1: the plain jitted chunk). Each variant is
 compiled once, warmed up, then timed over `--repeat` chunks of `--steps` steps; the best
 wall time and the best CPU time are reported (cpu_util = CPU/wall of the best chunk: XLA
 on CPU splits large loops over the cores, scatters run on one). The machine is shared:
@@ -30,11 +31,17 @@ import time
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 import jaxdem  # noqa: F401  (float64)
-from jaxdem import integrate, io, stability
+from jaxdem import io
+from jaxdem.defaults import sample_path
+from jaxdem.engine import driver, native, sharded
+from jaxdem.engine.state import BeamParams, Params, make_geometry, rest_state
 from jaxdem.sample import dense, triangular_lattice
-from jaxdem.state import BeamParams, Params, make_geometry, rest_state
+from jaxdem.statics import stability
+from jaxdem.tensile import batch, protocols, run as tensile, static as statics
+from jaxdem.tensile.loading import make_boundary
 from jaxdem.units import Units
 
 SIZES = {"2k": 46, "26k": 162, "100k": 316}  # lattice side n (n² DE, ≈ 3n² bonds)
@@ -48,23 +55,28 @@ def load(kind: str):
     if kind == "dense":
         return dense(1e-6, 3.3e-9, seed=0)
     if kind in ("embedded-dense", "embedded-porous"):
-        from jaxdem.defaults import sample_path
         return io.read_sample(sample_path(kind.split("-")[1]))
     return io.read_sample(kind)
 
 
+def engine(reduction: str) -> dict:
+    """"native" → the compiled kernel; "table" / "segment_sum" → the JAX step with it."""
+    if reduction == "native":
+        return dict(backend="native")
+    return dict(backend="jax", reduction=reduction)
+
+
 def prepare(sample, precision, reduction, breaking, steps, unroll=1):
     units = Units.for_sample(sample.mean_radius, sample.de_density)
-    cfg = integrate.Config(units=units, stride=steps, records=1, breaking=breaking,
-                           reduction=reduction, precision=precision, energies=False,
-                           unroll=unroll)
+    cfg = driver.Config(units=units, stride=steps, records=1, breaking=breaking,
+                        precision=precision, energies=False, unroll=unroll, **engine(reduction))
     geo = make_geometry(sample, units, cfg.dtype)
     beam = BeamParams()
     dt, _ = stability.time_step(sample, beam.young, beam.radius_ratio, sample.de_density)
-    params = integrate.as_params(Params(beam=beam, de_density=sample.de_density, dt=dt,
-                                        v_max=1e5 * sample.extent()[0], ramp_time=0.0))
-    st = integrate.initial_state(rest_state(geo, cfg.dtype), geo, params, cfg)
-    return cfg, geo, params, st, jnp.asarray(geo.n_bonds, cfg.dtype)
+    params = driver.as_params(Params(beam=beam, de_density=sample.de_density, dt=dt))
+    boundary = driver.as_boundary(make_boundary(sample, units, v_max=1e5 * sample.extent()[0]))
+    st = driver.initial_state(rest_state(geo, cfg.dtype), geo, params, cfg)
+    return cfg, geo, params, boundary, st, jnp.asarray(geo.n_bonds, cfg.dtype)
 
 
 def _time(run, args, repeat):
@@ -79,36 +91,34 @@ def _time(run, args, repeat):
         w, c = time.perf_counter() - w0, time.process_time() - c0
         state = out[0]
         best, cpu_best = min(best, w), min(cpu_best, c)
-    assert bool(integrate._finite(state)), "benchmark run went non-finite"
+    assert driver.all_finite(state, {}), "benchmark run went non-finite"
     return best, cpu_best
 
 
 def time_variant(sample, precision, reduction, breaking, steps, repeat, batch=1, unroll=1,
                  shard=False):
-    cfg, geo, params, st, n0 = prepare(sample, precision, reduction, breaking, steps, unroll)
+    cfg, geo, params, bnd, st, n0 = prepare(sample, precision, reduction, breaking, steps, unroll)
     t0 = time.perf_counter()
-    if shard:  # bonds split over all devices (jaxdem.sharded), batch 1
-        from jaxdem import sharded
+    if shard:  # bonds split over all devices (jaxdem.engine.sharded), batch 1
         sgeo = sharded.shard_geometry(geo, jax.device_count())
         sst, sgeo = sharded.place(sharded.shard_state(st, sgeo.n_bonds), sgeo)
-        exe, _ = sharded.compiled_chunk(sst, sgeo, params, n0, cfg)
-        args = (sst, sgeo, params, n0)
+        exe, _ = sharded.compiled_chunk(sst, sgeo, params, bnd, n0, cfg)
+        args = (sst, sgeo, params, bnd, n0)
     elif batch == 1:
-        exe = integrate.run_chunk.lower(st, geo, params, n0, cfg=cfg).compile()
-        args = (st, geo, params, n0)
+        exe = driver.run_chunk.lower(st, geo, params, bnd, n0, cfg=cfg).compile()
+        args = (st, geo, params, bnd, n0)
     else:  # B members, same geometry, own state and parameters (E_B varies by 1e-3)
         stb = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), st)
         pb = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (batch,)), params)
         pb = Params(beam=BeamParams(young=pb.beam.young * (1 + 1e-3 * jnp.arange(batch)),
                                     poisson=pb.beam.poisson, radius_ratio=pb.beam.radius_ratio,
                                     strength=pb.beam.strength),
-                    de_density=pb.de_density, dt=pb.dt, v_max=pb.v_max, ramp_time=pb.ramp_time)
-        fn = jax.vmap(lambda s, p: integrate._chunk(s, geo, p, n0, cfg))
+                    de_density=pb.de_density, dt=pb.dt)
+        fn = jax.vmap(lambda s, p: driver.chunk(s, geo, p, bnd, n0, cfg))
         exe = jax.jit(fn, donate_argnums=(0,)).lower(stb, pb).compile()
         args = (stb, pb)
     compile_s = time.perf_counter() - t0
     if reduction == "native":
-        from jaxdem import native
         native.kernel_stats(reset=True)
     wall, cpu = _time(exe, args, repeat)
     kernel_us = float("nan")
@@ -122,12 +132,9 @@ def time_variant(sample, precision, reduction, breaking, steps, repeat, batch=1,
 
 
 def skips(repeat=3, parts=("stride", "field", "static", "early", "batch", "snapshots")):
-    """Savings of the static switches of a scene (DESIGN §5), on the embedded porous sample
-    (2 031 DE, 6 090 bonds) and the 26k lattice. Prints one line per switch."""
-    import numpy as np
-    from jaxdem import batch, protocols, statics, tensile
-    from jaxdem.defaults import sample_path
-    from jaxdem.state import BeamParams as BP
+    """Savings of the static switches of a scene (docs/performance.md §3), on the embedded
+    porous sample (2 031 DE, 6 090 bonds) and the 26k lattice. Prints one line per switch."""
+    BP = BeamParams
 
     def best(fn, n=repeat):
         ts = []
@@ -144,10 +151,10 @@ def skips(repeat=3, parts=("stride", "field", "static", "early", "batch", "snaps
     lat = load("26k")
     for stride, energies in ((1, True), (10, True), (100, True), (10, False), (100, False)) * (
             "stride" in parts):
-        cfg, geo, params, st, n0 = prepare(lat, "float64", "table", True, stride)
+        cfg, geo, params, bnd, st, n0 = prepare(lat, "float64", "table", True, stride)
         cfg = dataclasses.replace(cfg, records=max(1, 400 // stride), energies=energies)
-        exe = integrate.run_chunk.lower(st, geo, params, n0, cfg=cfg).compile()
-        w, c = _time(exe, (st, geo, params, n0), repeat)
+        exe = driver.run_chunk.lower(st, geo, params, bnd, n0, cfg=cfg).compile()
+        w, c = _time(exe, (st, geo, params, bnd, n0), repeat)
         print(f"stride {stride:3d}, energies {energies!s:5}: {1e6 * w / 400:8.1f} µs/step, "
               f"cpu {1e6 * c / 400:8.1f} µs/step (26k lattice, {400} steps)", flush=True)
     # preliminary run (heterogeneous) vs one static solve (quasistatic); caches cleared
@@ -219,7 +226,7 @@ def main(argv=None):
     p.add_argument("--batch", nargs="+", type=int, default=[1])
     p.add_argument("--unroll", nargs="+", type=int, default=[1])
     p.add_argument("--sharded", nargs="+", default=["off"], choices=["on", "off"],
-                   help="on: bonds split over all devices (jaxdem.sharded; use with "
+                   help="on: bonds split over all devices (jaxdem.engine.sharded; use with "
                         "XLA_FLAGS=--xla_force_host_platform_device_count=2 on a CPU)")
     p.add_argument("--skips", nargs="*", default=None,
                    help="measure the savings of the scene switches instead (docs §3): "

@@ -20,8 +20,9 @@ import time
 def _measure(mode: str, rate: float, members: int) -> dict:
     import jax
 
-    from jaxdem import batch, defaults, io, tensile
-    from jaxdem.state import BeamParams
+    from jaxdem import defaults, io
+    from jaxdem.engine.state import BeamParams
+    from jaxdem.tensile import batch, run as tensile
     s = io.read_sample(defaults.sample_path("porous"))
     strengths = [2e9 + 4e9 * k / max(members - 1, 1) for k in range(members)]
     kw = dict(strain_rate=rate, protocol="heterogeneous")

@@ -17,8 +17,8 @@ import json
 import time
 from pathlib import Path
 
-from jaxdem.state import BeamParams
-from jaxdem.sweep import sweep
+from jaxdem.engine.state import BeamParams
+from jaxdem.tensile.sweeps import sweep
 
 B = BeamParams()
 

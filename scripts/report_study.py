@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxdem import analysis, plot_run
-from jaxdem.kimberley import fit_kimberley
-from jaxdem.sweep import read_sweep
+from jaxdem.tensile import analysis
+from jaxdem.tensile.kimberley import fit_kimberley
+from jaxdem.tensile.sweeps import read_sweep
+from jaxdem.viz import run as plot_run
 
 
 def _rows(data):
@@ -34,7 +35,7 @@ def _rows(data):
                         broken_at_null=float(a["broken_at_null"]),
                         fragments=int(a["fragments"]),
                         balance_dev=float(a["balance_max_deviation"]),
-                        balance_at_uts=float(h["stress_xmin"][k] / h["stress_xmax"][k]),
+                        balance_at_uts=float(h["stress_min"][k] / h["stress_max"][k]),
                         n_particles=int(a["n_particles"]), n_steps=int(a["n_steps"]),
                         wall_time_s=float(a["wall_time_s"]), stop=str(a["stop_reason"])))
     return out
