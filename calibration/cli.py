@@ -10,13 +10,13 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from calibration import beamfile
+from calibration.driver import CalibrationError, StrengthProtocol, Targets, calibrate
 from jaxdem.cli.common import emit_json, load_sample
+from jaxdem.engine.state import BeamParams
 
 
 def _calibrate(args) -> int:
-    from calibration import beamfile
-    from calibration.driver import CalibrationError, StrengthProtocol, Targets, calibrate
-    from jaxdem.engine.state import BeamParams
     if args.out and Path(args.out).is_dir():
         raise ValueError(f"--out {args.out} is a directory")
     for name in ("target_young", "target_strength", "target_poisson", "beam_radius_ratio",

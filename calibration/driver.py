@@ -73,7 +73,7 @@ class StrengthProtocol:
     strain_rate: float | None = None
     rate_fraction: float = 0.25
     record_every: int = 4
-    dt_fraction: float = 0.15
+    dt_fraction: float = defaults.DT_FRACTION
     overshoot: float = 1.25
 
     def rate(self, sample: Sample, targets: Targets) -> float:

@@ -23,7 +23,7 @@ as functions of the beam parameters (E_B, λ = R_B/r̄, σ_B^f).
    is its surrogate: for the dense samples the peak is the first failure (brittle), the
    UTS is homogeneous of degree 1 in σ_B^f and independent of E_B in the quasi-static
    limit, and the surrogate's slopes agree with the masked model's finite differences
-   (tests/test_calibration_strength.py).
+   (tests/calibration/test_strength.py).
 """
 
 from __future__ import annotations

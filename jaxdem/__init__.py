@@ -14,8 +14,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-__version__ = "0.1.0"
-
+from jaxdem.version import __version__  # noqa: E402
 from jaxdem.engine.state import BeamParams  # noqa: E402
 from jaxdem.sample import Sample, SampleError, triangular_lattice  # noqa: E402
 from jaxdem.tensile import fit_kimberley, sweep, tensile_test  # noqa: E402

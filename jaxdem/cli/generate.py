@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from jaxdem import defaults
 from jaxdem.io import read_sample, write_sample
 from jaxdem.sample.base import Sample
 from jaxdem.sample.dense import dense_with_report
@@ -93,7 +94,8 @@ def add_generate_parser(subparsers) -> argparse.ArgumentParser:
     d.add_argument("--radius-spread", type=float, default=0.125, help="radii uniform within ±spread·mean [-]")
     d.add_argument("--contacts", type=float, default=4.5, help="target mean contact number [-]")
     d.add_argument("--bonds-per-de", type=float, default=6.1, help="target bonds per DE 2M/N [-]")
-    d.add_argument("--density", type=float, default=6060.0, help="density of the dense material [kg/m³]")
+    d.add_argument("--density", type=float, default=defaults.DENSITY,
+                   help=f"density of the dense material [kg/m³] (default {defaults.DENSITY:g})")
     d.add_argument("--periodic", action="store_true", help="bond rule over the periodic cell (for replicate)")
     d.add_argument("--seed", type=int, default=0)
     _common(d)

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 import calibration.cli
-from jaxdem import __version__, defaults
+from jaxdem import defaults
 from jaxdem.cli import generate, sweep
 from jaxdem.cli.common import (CLIError, add_beam_args, add_engine_args, beam_from_args, emit_json,
                                load_sample)
@@ -20,6 +20,7 @@ from jaxdem.engine.native import NativeUnavailable
 from jaxdem.io import files as io
 from jaxdem.sample.base import SampleError
 from jaxdem.tensile import run as tensile, static as statics
+from jaxdem.version import __version__
 
 
 # --- static -------------------------------------------------------------------------
@@ -84,13 +85,13 @@ def _add_tensile(sub):
     add_beam_args(p)
     p.add_argument("--density", type=float, default=None, metavar="KG_M3",
                    help="macroscopic density of the dense material [kg/m³] "
-                        "(default: the sample's, 6060 for the embedded samples)")
+                        f"(default: the sample's, {defaults.DENSITY:g} for the embedded samples)")
     p.add_argument("--no-breaking", action="store_true", help="bonds never break (no σ_eq work)")
     p.add_argument("--max-strain", type=float, default=None, metavar="E",
                    help="stop at this strain (default 5e-3; 3e-4 with --no-breaking)")
     p.add_argument("--max-steps", type=int, default=None, metavar="N")
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="simulated time limit [s]")
-    p.add_argument("--dt-fraction", type=float, default=0.15, metavar="C",
+    p.add_argument("--dt-fraction", type=float, default=defaults.DT_FRACTION, metavar="C",
                    help="Δt as a fraction of Δt_c (default 0.15; must stay below the stability limit)")
     p.add_argument("--precision", choices=("float64", "float32"), default="float64")
     p.add_argument("--axis", choices=("x", "y"), default=defaults.LOADING_AXIS,

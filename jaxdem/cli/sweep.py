@@ -12,6 +12,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from jaxdem import defaults
 from jaxdem.cli.common import add_beam_args, add_engine_args, beam_from_args, emit_json
 from jaxdem.engine.state import BeamParams
 from jaxdem.io import files as io
@@ -178,7 +179,8 @@ def register(sub, plot_sub) -> dict:
                    help="snapshots per run with the virial field (default: the final state only)")
     p.add_argument("--max-strain", type=float, default=None, metavar="E", help="strain limit (default 5e-3)")
     p.add_argument("--max-steps", type=int, default=None, metavar="N")
-    p.add_argument("--dt-fraction", type=float, default=0.15, metavar="C")
+    p.add_argument("--dt-fraction", type=float, default=defaults.DT_FRACTION, metavar="C",
+                   help=f"Δt / Δt_c (default {defaults.DT_FRACTION})")
     p.add_argument("--precision", choices=("float64", "float32"), default="float64")
     add_engine_args(p)
     p.add_argument("--max-batch", type=int, default=16, metavar="B", help="members per vmapped batch")

@@ -22,6 +22,8 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from tqdm.auto import tqdm
 
 from jaxdem.engine import driver
 from jaxdem.engine.state import Geometry
@@ -139,7 +141,6 @@ def run(lanes: list[Lane], cfg: driver.Config, *, shard: bool = True, early_exit
     stats.devices = ndev
     sharding = None
     if shard and ndev > 1:
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
         sharding = NamedSharding(Mesh(np.array(devs), ("batch",)), PartitionSpec("batch"))
 
     def bucket(count):
@@ -163,7 +164,6 @@ def run(lanes: list[Lane], cfg: driver.Config, *, shard: bool = True, early_exit
                    sharding)
     bar = None
     if progress:
-        from tqdm.auto import tqdm
         bar = tqdm(total=max(m.max_chunks for m in members), unit="chunk", delay=2.0, leave=False)
     try:
         chunk = 0

@@ -21,6 +21,7 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
+from tqdm.auto import tqdm
 
 from jaxdem import defaults
 from jaxdem.engine import backends, forces
@@ -238,7 +239,6 @@ def simulate(state: State, geo: Geometry, params: Params, boundary: Boundary, cf
     chunks, run_time, reason = [], 0.0, "max_steps"
     bar = None
     if progress:
-        from tqdm.auto import tqdm
         bar = tqdm(total=n_chunks * per_chunk, unit="step", delay=2.0, leave=False)
     try:
         for k in range(n_chunks):

@@ -9,6 +9,7 @@ construction, so no engine code ever sees a malformed sample.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 
 import numpy as np
 
@@ -201,7 +202,6 @@ def faces(sample: Sample, axis) -> tuple[np.ndarray, np.ndarray]:
 
 def fingerprint(s: Sample) -> str:
     """Hash of the geometry (positions, radii, bonds): a cache key for derived results."""
-    import hashlib
     h = hashlib.sha1()
     for a in (s.position, s.radius, s.pairs):
         h.update(np.ascontiguousarray(a).tobytes())

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
 
+from jaxdem import defaults
 from jaxdem.sample.base import Sample, SampleError, de_density_for
 
 SKIN = 0.5  # neighbour-list skin [r̄]
@@ -212,7 +213,7 @@ def _check(length, mean_radius, radius_spread, contacts, bonds_per_de, density):
 
 
 def dense_with_report(length, mean_radius, radius_spread=0.125, contacts=4.5, bonds_per_de=6.1,
-                      seed=0, density=6060.0, periodic=False, tol=0.02, max_rounds=8):
+                      seed=0, density=defaults.DENSITY, periodic=False, tol=0.02, max_rounds=8):
     """Dense random bonded packing and a report of its statistics.
 
     length: box side(s) L_x, L_y [m] (scalar: square); mean_radius: r̄ [m]; radius_spread:
@@ -282,7 +283,7 @@ def dense_with_report(length, mean_radius, radius_spread=0.125, contacts=4.5, bo
 
 
 def dense(length, mean_radius, radius_spread=0.125, contacts=4.5, bonds_per_de=6.1, seed=0,
-          density=6060.0, periodic=False) -> Sample:
+          density=defaults.DENSITY, periodic=False) -> Sample:
     """Dense random bonded packing (see `dense_with_report` for the arguments) [SI units]."""
     return dense_with_report(length, mean_radius, radius_spread, contacts, bonds_per_de, seed,
                              density, periodic)[0]

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from jaxdem import defaults
 from jaxdem.sample.base import Sample, SampleError, de_density_for
 
-DEFAULT_DENSITY = 6060.0  # ρ of the dense material, Table 1 [kg/m³]
+DEFAULT_DENSITY = defaults.DENSITY  # ρ of the dense material, Table 1 [kg/m³]
 
 
 def triangular_lattice(nx: int, ny: int, radius: float = 3.3e-9,

@@ -16,8 +16,10 @@ of Fig. 15.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
+from scipy.optimize import curve_fit
 
 EXPONENT = 2.0 / 3.0
 
@@ -68,7 +70,6 @@ def fit_kimberley(rates, uts, density=None, young=None, ref_density=None,
     fit of §7.1 (ref_*: the reference, default the first point's). Needs ≥ 2 points
     (≥ 3 for uncertainties; with 2 they are NaN).
     """
-    from scipy.optimize import curve_fit
     r = np.asarray(rates, float).ravel()
     s = np.asarray(uts, float).ravel()
     if r.shape != s.shape:
@@ -93,7 +94,6 @@ def fit_kimberley(rates, uts, density=None, young=None, ref_density=None,
     sig0 = float(s[i0])
     excess = max(s[i1] / sig0 - 1.0, 1e-3)
     p0 = (sig0, np.log(x[i1] / excess ** (1.0 / EXPONENT)))
-    import warnings
     with warnings.catch_warnings():  # 2 points: no covariance, reported as NaN below
         warnings.simplefilter("ignore")
         popt, pcov = curve_fit(model, x, s, p0=p0, sigma=s, maxfev=20000)

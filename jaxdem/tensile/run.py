@@ -26,9 +26,7 @@ from jaxdem.statics import stability
 from jaxdem.tensile import analysis, protocols, static as statics
 from jaxdem.tensile.loading import check_axis, check_protocol, linear_field, make_boundary
 from jaxdem.units import Units
-
-EQUILIBRIUM_TRANSITS = defaults.EQUILIBRIUM_TRANSITS
-
+from jaxdem.version import __version__
 
 @dataclasses.dataclass
 class TensileResult:
@@ -201,7 +199,7 @@ def prepare(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "static
     length = float(sample.extent()[a])
     rho = rho_de * sample.de_volume.sum() / sample.volume
     c0 = math.sqrt(static.young / rho)
-    t_eq = EQUILIBRIUM_TRANSITS * length / c0
+    t_eq = defaults.EQUILIBRIUM_TRANSITS * length / c0
     if ramp_time is None:
         ramp_time = t_eq if protocol == "static" else 0.0
     elif protocol != "static" and ramp_time:
@@ -324,7 +322,6 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
 
 def write_run_file(result: TensileResult, path, sample_path=None, sample_sha256=None) -> None:
     """Write `result` as a run file (docs/model.md §7), atomically."""
-    from jaxdem import __version__
     attrs = dict(result.config)
     attrs.update(result.scalars)
     attrs["sample_file"] = str(sample_path) if sample_path else "embedded"

@@ -22,6 +22,7 @@ import dataclasses
 import json
 import math
 import time
+import warnings
 from pathlib import Path
 
 import h5py
@@ -33,6 +34,7 @@ from jaxdem.io import files as io
 from jaxdem.sample.base import Sample
 from jaxdem.tensile import analysis, batch
 from jaxdem.tensile.kimberley import fit_kimberley
+from jaxdem.version import __version__
 
 DEFAULT_RATES = (1e5, 1e6, 1e7, 1e8)
 SWEEP_FORMAT = "jaxdem-sweep"
@@ -181,7 +183,6 @@ def series_key(row: dict) -> str:
 def fit_series(table: list[dict]) -> dict:
     """Kimberley fit per series (≥ 2 rates), and "collapsed": all runs with ε̇ normalised
     by √(ρ/ρ*) √(E/E*) (the first series is the reference)."""
-    import warnings
     fits = {}
     series: dict[str, list[dict]] = {}
     for row in table:
@@ -217,7 +218,6 @@ def write_csv(table: list[dict], path) -> Path:
 
 def write_sweep(result: SweepResult, path) -> Path:
     """Write the sweep file atomically (layout in the module docstring)."""
-    from jaxdem import __version__
     path = Path(path)
     with io.atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"] = SWEEP_FORMAT

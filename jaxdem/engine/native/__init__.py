@@ -38,6 +38,7 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import jaxlib
 
 from jaxdem.engine import forces as jax_forces
 from jaxdem.engine import step as jax_step
@@ -84,8 +85,6 @@ def _cpu_tag() -> bytes:
 
 
 def _compile() -> Path:
-    import jaxlib
-
     cxx = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++")
     if not cxx:
         raise NativeUnavailable("no C++ compiler found (set $CXX or install g++)")
