@@ -1,4 +1,4 @@
-"""Long numerical-stability checks (the fast ones are tests/test_stability.py).
+"""Long numerical-stability checks (the fast ones are tests/statics/test_stability.py).
 
     python bench/stability.py                      # all four parts, ≈ minutes on 2 cores
     python bench/stability.py --parts energy --steps 1000000

@@ -29,9 +29,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import jaxdem  # noqa: E402,F401
 from calibration.driver import StrengthProtocol, Targets, calibrate  # noqa: E402
 from calibration.objectives import StaticModel  # noqa: E402
-from jaxdem import defaults, io, statics, tensile  # noqa: E402
+from jaxdem import defaults, io  # noqa: E402
 from jaxdem import sample as samples  # noqa: E402
-from jaxdem.state import BeamParams  # noqa: E402
+from jaxdem.engine.state import BeamParams  # noqa: E402
+from jaxdem.tensile import run as tensile, static as statics  # noqa: E402
 
 SMALL = os.environ.get("JAXDEM_SMALL", "0") == "1"
 sample = (samples.dense(0.15e-6, 3.3e-9, seed=2) if SMALL

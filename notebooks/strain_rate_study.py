@@ -35,11 +35,13 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxdem import analysis, defaults, io, plot_run, sweep
-from jaxdem.kimberley import fit_kimberley
-from jaxdem.sweep import read_sweep
+from jaxdem import defaults, io
+from jaxdem.engine.state import BeamParams
 from jaxdem.sample import carve_pores, replicate
-from jaxdem.state import BeamParams
+from jaxdem.tensile import analysis
+from jaxdem.tensile.kimberley import fit_kimberley
+from jaxdem.tensile.sweeps import read_sweep, sweep
+from jaxdem.viz import run as plot_run
 
 SMALL = os.environ.get("JAXDEM_SMALL") == "1"
 OUT = Path(os.environ.get("JAXDEM_OUT", "out/strain_rate_study"))
@@ -149,7 +151,7 @@ plot_run.save(plot_run.uts_rate(scatter.table, by="protocol"), OUT / "fig13_samp
 
 # %%
 dens = sweep(POROUS, HIGH, "heterogeneous", densities=[f * defaults.DENSITY for f in FACTORS])
-b = defaults.BEAM
+b = BeamParams()  # Table 2
 mods = sweep(POROUS, HIGH, "heterogeneous", beams=[BeamParams(young=f * b.young) for f in FACTORS])
 ref = [r for r in vh.table if r["strain_rate"] in HIGH]
 allrows = ref + dens.table + mods.table

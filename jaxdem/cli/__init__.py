@@ -1,5 +1,5 @@
-"""The `jaxdem` command line (`main`), its shared arguments (`common`) and subcommands."""
+"""The `jaxdem` command line (`app.main`), its shared arguments (`common`) and subcommands."""
 
-from jaxdem.cli.main import main
+from jaxdem.cli.app import main
 
 __all__ = ["main"]

@@ -1,4 +1,4 @@
-"""`jaxdem sweep` and `jaxdem plot run|sweep` (registered through jaxdem.cli.main.REGISTER).
+"""`jaxdem sweep` and `jaxdem plot run|sweep` (registered through jaxdem.cli.app.REGISTER).
 
 `jaxdem sweep` with no arguments is the main job: the embedded porous sample, rates
 1e5–1e8 1/s, the heterogeneous protocol; it writes sweep.h5, sweep.csv and the UTS–rate

@@ -7,12 +7,14 @@ import pytest
 
 import jaxdem  # noqa: F401
 from calibration import beamfile
-from jaxdem import cli, defaults, io, tensile
+from jaxdem import defaults, io
+from jaxdem.cli.app import main
+from jaxdem.tensile import run as tensile
 
 
 def test_calibrate_defaults_and_verification_run(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert cli.main(["calibrate", "--json", "--quiet"]) == 0  # no sample, no targets
+    assert main(["calibrate", "--json", "--quiet"]) == 0  # no sample, no targets
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for key in ("beam_young", "beam_strength", "beam_radius_ratio", "young", "strength",
                 "poisson", "iterations", "forward_equivalents", "wall_time_s"):
@@ -41,10 +43,10 @@ def test_bad_input_exits_2(argv, match, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     if match is None:
         with pytest.raises(SystemExit) as e:
-            cli.main(["calibrate", *argv])
+            main(["calibrate", *argv])
         assert e.value.code == 2
         return
-    assert cli.main(["calibrate", *argv]) == 2
+    assert main(["calibrate", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and match in err[0]
     assert not (tmp_path / "calib.json").exists()

@@ -9,7 +9,7 @@ import jaxdem  # noqa: F401  (x64)
 from calibration import beamfile
 from calibration.driver import CalibrationError, Targets, calibrate
 from jaxdem import sample as samples
-from jaxdem import statics, tensile
+from jaxdem.tensile import run as tensile, static as statics
 
 TOL = 5e-3
 

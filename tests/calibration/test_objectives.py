@@ -10,8 +10,9 @@ import jaxdem  # noqa: F401  (x64)
 from calibration import sparse
 from calibration.dynamic import dynamic_modulus, gradient_memory
 from calibration.objectives import StaticModel
-from jaxdem import defaults, io, statics, triangular_lattice
-from jaxdem.state import BeamParams
+from jaxdem import defaults, io, triangular_lattice
+from jaxdem.engine.state import BeamParams
+from jaxdem.tensile import static as statics
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +33,7 @@ def _log_out(model):
 
 
 def test_static_model_matches_engine_statics(dense, model):
-    # same linear problem as jaxdem.statics: equal to solver round-off
+    # same linear problem as jaxdem.tensile.static: equal to solver round-off
     for lam in (0.25, 0.3):
         r = model.evaluate(2865e9, lam)
         ref = statics.tensile(dense, 2865e9, lam)

@@ -10,7 +10,7 @@ import jaxdem  # noqa: F401  (x64)
 from calibration.driver import StrengthProtocol, Targets
 from calibration.objectives import StaticModel
 from jaxdem import sample as samples
-from jaxdem.state import BeamParams
+from jaxdem.engine.state import BeamParams
 
 E_B, S_B, LAM = 2622e9, 7.8e9, 0.3  # near the calibrated point (σ_f ≈ 200 MPa)
 

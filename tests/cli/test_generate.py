@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from jaxdem.cli_generate import add_generate_parser, add_plot_sample_parser
+from jaxdem.cli.generate import add_generate_parser, add_plot_sample_parser
 from jaxdem.io import read_sample
 from jaxdem.sample.base import SampleError
 

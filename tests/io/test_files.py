@@ -37,11 +37,13 @@ def test_round_trip(tmp_path, lattice):
     np.testing.assert_array_equal(t.position, lattice.position)
     np.testing.assert_array_equal(t.pairs, lattice.pairs)
     assert t.de_density == lattice.de_density and t.material_density == 6060.0
+    assert t.mean_radius == lattice.mean_radius  # written as an optional attr
 
 
 def test_foreign_file_following_the_schema_is_accepted(tmp_path, lattice):
     t = io.read_sample(_write_raw(tmp_path / "f.h5", lattice, pairs=lattice.pairs.astype(np.int32)))
     assert t.n_bonds == lattice.n_bonds and t.material_density is None
+    assert t.mean_radius == 0.5 * lattice.thickness  # absent: r̄ = t/2 in 2D
 
 
 def _bad(lattice):
@@ -119,6 +121,18 @@ def test_run_file_written_atomically_and_never_with_nan(tmp_path):
     attrs, hist = io.read_run(p)
     assert attrs["format"] == "jaxdem-run" and attrs["uts"] == 1.0
     np.testing.assert_array_equal(hist["stress"], np.linspace(0, 1, 5))
+    assert set(hist) == set(io.HISTORY_KEYS)  # in memory: stress_min / stress_max
+    with h5py.File(p, "r") as f:  # in the file: named after the loading axis (x by default)
+        assert {"stress_xmin", "stress_xmax"} <= set(f["history"])
+        assert "stress_min" not in f["history"]
+
+
+def test_run_file_face_stresses_named_after_the_loading_axis(tmp_path):
+    p = io.write_run(tmp_path / "run.h5", {"uts": 1.0, "loading_axis": "y"}, _history())
+    with h5py.File(p, "r") as f:
+        assert {"stress_ymin", "stress_ymax"} <= set(f["history"])
+    _, hist = io.read_run(p)
+    assert set(hist) == set(io.HISTORY_KEYS)
 
 
 def test_write_sample_refuses_overwrite_when_asked(tmp_path, lattice):

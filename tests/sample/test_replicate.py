@@ -8,6 +8,7 @@ from jaxdem.sample.dense import dense_with_report
 from jaxdem.sample.lattice import chain, triangular_lattice
 from jaxdem.sample.pores import carve_pores
 from jaxdem.sample.replicate import bond_ratio, replicate, seam_pairs
+from jaxdem.tensile import static
 
 R = 3.3e-9
 
@@ -60,9 +61,8 @@ def test_join_bonds_follow_the_cell_rule(cell):
 
 
 def test_modulus_of_replica_equals_cell(cell):
-    statics = pytest.importorskip("jaxdem.statics")
     s, _ = cell
-    e = [statics.moduli(replicate(s, n)).young for n in (1, 2, 3)]
+    e = [static.moduli(replicate(s, n)).young for n in (1, 2, 3)]
     assert e[1] / e[0] == pytest.approx(1.0, abs=0.01)
     # exact joins: the compliance of n cells is n bulk cells + the same two ends,
     # 1/E_n = a + b/n, so (1/E1 − 1/E2) / (1/E2 − 1/E3) = 3

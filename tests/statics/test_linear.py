@@ -1,9 +1,10 @@
-"""Linear statics: assembled stiffness against beam theory, lattice moduli."""
+"""Linear statics: assembled stiffness against beam theory, rigid pins, ω_max."""
 
 import numpy as np
 
-from jaxdem import statics
 from jaxdem.sample import chain, triangular_lattice
+from jaxdem.sample.base import faces
+from jaxdem.statics import linear as statics
 
 E_B, LAM, R = 2865e9, 0.3, 3.3e-9
 RB = LAM * R
@@ -32,25 +33,46 @@ def test_cantilever_tip_deflection_is_PL3_over_3EI():
     np.testing.assert_allclose(u[3 * (n - 1) + 2], P * L**2 / (2 * E_B * INERTIA), rtol=1e-9)
 
 
-def test_chain_tension_modulus():
-    """A chain in tension: σ = N/S0 with N = E_B A ε_bond; the DEs are rigid, so the
-    bond strain is ε L_x / ((n−1) L0)."""
-    n = 6
-    s = chain(n, R)
-    r = statics.tensile(s, E_B, LAM)
-    lx = s.extent()[0]
-    n_bond = E_B * AREA * r.strain * lx / ((n - 1) * 2 * R)
-    np.testing.assert_allclose(r.young * r.strain, n_bond / (s.thickness * s.extent()[1]), rtol=1e-10)
-    np.testing.assert_allclose(r.stress_xmin, r.stress_xmax, rtol=1e-10)
+def test_element_dofs_and_local_stiffness_assemble_K():
+    s = chain(3, R)
+    dofs = statics.element_dofs(s)
+    np.testing.assert_array_equal(dofs, [[0, 1, 2, 3, 4, 5], [3, 4, 5, 6, 7, 8]])
+    d0 = np.array([[2.0, 0.0]])  # one bond of length 2 r̄ along x, E = 1, lengths in r̄
+    A, I = np.pi * LAM**2, np.pi * LAM**4 / 4
+    k = np.asarray(statics.local_stiffness(d0, np.array([2.0]), A, I))[0]
+    np.testing.assert_allclose(k, k.T, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(k[0, 0], A / 2.0, rtol=1e-13)  # EA/L0
+    np.testing.assert_allclose(k[1, 1], 12 * I / 8.0, rtol=1e-13)  # 12 EI/L0³
+    np.testing.assert_allclose(k[2, 2], 4 * I / 2.0, rtol=1e-13)  # 4 EI/L0
 
 
-def test_lattice_moduli_linear_in_beam_young_and_equilibrated():
-    s = triangular_lattice(16, 14, R)
-    a = statics.moduli(s, E_B, LAM)
-    b = statics.moduli(s, 2 * E_B, LAM)
-    np.testing.assert_allclose(b.young, 2 * a.young, rtol=1e-10)
-    np.testing.assert_allclose(a.stress_xmin, a.stress_xmax, rtol=1e-8)
-    # a triangular beam lattice: E of order E_B A/(t L0)·2/√3 (axial springs), ν ≈ 1/3
-    springs = 2 / np.sqrt(3) * E_B * AREA / (2 * R) / s.thickness
-    assert 0.9 * springs < a.young < 1.3 * springs
-    assert 0.2 < a.poisson < 0.4
+def test_rigid_pins_make_the_held_system_regular():
+    s = triangular_lattice(6, 5, 1.0)  # unit radius: translations and rotations alike scaled
+    low, high = faces(s, 0)
+    held = low | high
+    pins = statics.rigid_pins(s, held, free_axis=1)
+    assert pins.size == 1 and pins[0] % 3 == 1 and held[pins[0] // 3]  # one u_y, on a held DE
+    K = statics.stiffness(s, 1.0, LAM).toarray()
+    fixed = np.zeros(3 * s.n_particles, bool)
+    fixed[3 * np.flatnonzero(held)] = True
+    fixed[pins] = True
+    free = ~fixed
+    w = np.linalg.eigvalsh(K[np.ix_(free, free)])
+    assert w.min() > 1e-10 * w.max()  # no rigid mode left
+    # a component with no prescribed DE is pinned whole
+    pins = statics.rigid_pins(s, np.zeros(s.n_particles, bool), free_axis=1)
+    np.testing.assert_array_equal(np.sort(pins), np.arange(3 * s.n_particles))
+
+
+def test_max_frequency_is_the_largest_mode():
+    s = triangular_lattice(6, 5, R)
+    rho = s.de_density
+    w = statics.max_frequency(s, E_B, LAM, rho)
+    K = statics.stiffness(s, E_B, LAM).toarray()
+    m = rho * s.de_volume
+    J = 0.4 * m * s.radius**2
+    mass = np.stack([m, m, J], axis=1).ravel()
+    lam = np.linalg.eigvalsh(K / np.sqrt(np.outer(mass, mass)))
+    np.testing.assert_allclose(w, np.sqrt(lam.max()), rtol=1e-4)
+    # ω_max ∝ sqrt(E_B / ρ_DE)
+    np.testing.assert_allclose(statics.max_frequency(s, 4 * E_B, LAM, rho), 2 * w, rtol=1e-4)

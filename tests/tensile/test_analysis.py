@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from jaxdem import analysis
+from jaxdem.engine.state import BeamParams
 from jaxdem.sample import chain, triangular_lattice
-from jaxdem.state import BeamParams, boundary_groups
-from jaxdem.tensile import tensile_test
+from jaxdem.sample.base import faces
+from jaxdem.tensile import analysis
+from jaxdem.tensile.run import tensile_test
 
 
 def test_fragments_of_hand_made_graphs():
@@ -54,7 +55,7 @@ def test_equilibrium_rate_of_eq5_and_balance_ratio():
     r = analysis.equilibrium_rate_limit(68e6, 1e-6, 5365.0, 150e9)
     assert r == pytest.approx(68e6 / (4e-6 * math.sqrt(5365 * 150e9)))
     assert 5e5 < r < 7e5
-    h = dict(stress_xmin=np.array([1.0, 2.0, 0.0]), stress_xmax=np.array([2.0, 2.0, 0.0]))
+    h = dict(stress_min=np.array([1.0, 2.0, 0.0]), stress_max=np.array([2.0, 2.0, 0.0]))
     r = analysis.balance_ratio(h)
     assert r[0] == 0.5 and r[1] == 1.0 and np.isnan(r[2])
 
@@ -87,7 +88,7 @@ def test_virial_volume_average_tracks_mean_stress():
     np.testing.assert_allclose(avg * s.volume, -(x[:, 0] * f[:, 0]).sum(), rtol=1e-8)
     # and only the boundary reactions remain in −Σ x f at equilibrium: σ̄ S0 times the
     # centre-to-centre lever (≈ 0.93 L_x on this short lattice; 5 %: the two-column groups)
-    g = boundary_groups(s)
-    lever = s.position[g["xmax"], 0].mean() - s.position[g["xmin"], 0].mean()
+    low, high = faces(s, "x")
+    lever = s.position[high, 0].mean() - s.position[low, 0].mean()
     s0 = s.thickness * s.extent()[1]
     assert avg == pytest.approx(r.history["stress"][-1] * s0 * lever / s.volume, rel=0.05)

@@ -9,10 +9,11 @@ import sys
 import numpy as np
 import pytest
 
-from jaxdem import batch, defaults, io
+from jaxdem import defaults, io
+from jaxdem.engine.state import BeamParams
 from jaxdem.sample import triangular_lattice
-from jaxdem.state import BeamParams
-from jaxdem.tensile import tensile_test
+from jaxdem.tensile import batch
+from jaxdem.tensile.run import tensile_test
 
 POROUS = io.read_sample(defaults.sample_path("porous"))
 KW = dict(strain_rate=1e7, protocol="quasistatic", max_strain=1.0e-3)
@@ -67,9 +68,9 @@ def test_early_exit_drops_broken_members_and_changes_nothing():
 
 SHARD_SCRIPT = r"""
 import json, jax, numpy as np
-from jaxdem import batch
+from jaxdem.engine.state import BeamParams
 from jaxdem.sample import triangular_lattice
-from jaxdem.state import BeamParams
+from jaxdem.tensile import batch
 s = triangular_lattice(24, 20)
 kw = dict(strain_rate=1e7, protocol="linear", max_strain=2.5e-3)
 ms = [batch.prepare(s, beam=BeamParams(strength=x), **kw) for x in (3e9, 3.5e9, 4e9)]

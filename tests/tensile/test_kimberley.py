@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from jaxdem import fit_kimberley
-from jaxdem.kimberley import kimberley, normalised_rate
+from jaxdem.tensile.kimberley import kimberley, normalised_rate
 
 RATES = np.logspace(4, 8.5, 10)
 

@@ -7,9 +7,11 @@ Runs on the embedded porous sample (≈ 2000 DE, pores: VL's artefact needs hete
 import numpy as np
 import pytest
 
-from jaxdem import defaults, io, protocols
-from jaxdem.state import BeamParams, boundary_groups
-from jaxdem.tensile import initial_velocity, tensile_test
+from jaxdem import defaults, io
+from jaxdem.engine.state import BeamParams
+from jaxdem.sample.base import faces
+from jaxdem.tensile import protocols
+from jaxdem.tensile.run import initial_velocity, tensile_test
 from jaxdem.units import Units
 
 POROUS = io.read_sample(defaults.sample_path("porous"))
@@ -36,9 +38,9 @@ def test_static_and_linear_fields():
 
 def test_quasistatic_field_is_the_static_solution_without_drift(fields):
     _, qs = fields
-    g = boundary_groups(POROUS)
-    np.testing.assert_allclose(qs.velocity[g["xmax"], 0], 1.0, rtol=1e-12)  # per unit V_max
-    np.testing.assert_allclose(qs.velocity[g["xmin"], 0], 0.0, atol=1e-12)
+    low, high = faces(POROUS, "x")
+    np.testing.assert_allclose(qs.velocity[high, 0], 1.0, rtol=1e-12)  # per unit V_max
+    np.testing.assert_allclose(qs.velocity[low, 0], 0.0, atol=1e-12)
     m = POROUS.radius**3
     assert abs(np.sum(m * qs.velocity[:, 1])) < 1e-12 * m.sum()  # zero y momentum
     assert 0.2 < np.std(qs.velocity[:, 1]) / np.std(qs.velocity[:, 0]) < 0.6  # Poisson flow

@@ -1,12 +1,17 @@
-"""The dynamic tensile test against the static solver, breaking, precision, bad input."""
+"""The dynamic tensile test against the static solver, breaking, precision, bad input,
+loading along y."""
 
+import h5py
 import numpy as np
 import pytest
 
-from jaxdem import stability
+from jaxdem import io
+from jaxdem.engine import driver
+from jaxdem.engine.state import BeamParams
 from jaxdem.sample import chain, triangular_lattice
-from jaxdem.state import BeamParams
-from jaxdem.tensile import tensile_test
+from jaxdem.statics import stability
+from jaxdem.tensile import static
+from jaxdem.tensile.run import tensile_test, write_run_file
 
 LATTICE = triangular_lattice(16, 14)
 
@@ -25,7 +30,7 @@ def test_slow_dynamic_modulus_matches_static_solver(slow_run):
 def test_boundary_stresses_balance_once_equilibrated(slow_run):
     h = slow_run.history
     late = slice(h["stress"].size // 2, None)
-    rel = np.abs(h["stress_xmin"][late] - h["stress_xmax"][late]) / h["stress"][late]
+    rel = np.abs(h["stress_min"][late] - h["stress_max"][late]) / h["stress"][late]
     assert rel.max() < 0.02
 
 
@@ -48,7 +53,7 @@ def test_bond_past_strength_breaks_and_then_carries_nothing():
     k = int(np.argmax(h["broken_ratio"] > 0))
     assert h["broken_ratio"][k] == 1.0
     assert h["strain"][k] >= eps_break > h["strain"][k - 1]
-    assert np.all(h["stress_xmin"][k:] == 0) and np.all(h["stress_xmax"][k:] == 0)
+    assert np.all(h["stress_min"][k:] == 0) and np.all(h["stress_max"][k:] == 0)
     assert h["stress"][k - 1] > 0
     assert not bool(r.state.intact[0])
 
@@ -97,13 +102,12 @@ def test_stability_limit_estimate():
 
 
 def test_second_run_with_new_parameters_does_not_recompile():
-    from jaxdem import integrate
     kw = dict(breaking=True, max_strain=1e-4, record_every=8)
     tensile_test(LATTICE, strain_rate=1e7, **kw)
-    before = integrate.TRACE_COUNT["chunk"]
+    before = driver.TRACE_COUNT["chunk"]
     r = tensile_test(LATTICE, strain_rate=2e7, density=5000.0, protocol="linear",
                      beam=BeamParams(young=2e12, poisson=0.25, radius_ratio=0.28, strength=3e9), **kw)
-    assert integrate.TRACE_COUNT["chunk"] == before
+    assert driver.TRACE_COUNT["chunk"] == before
     assert r.scalars["compile_time_s"] == 0.0
 
 
@@ -114,3 +118,35 @@ def test_no_breaking_switch_keeps_every_bond():
     r = tensile_test(s2, strain_rate=1e7, beam=beam, breaking=False, max_strain=2 * eps_break)
     assert np.all(r.history["broken_ratio"] == 0) and bool(r.state.intact.all())
     assert r.history["stress"].max() > 1.5 * r.history["stress"][r.history["strain"] <= eps_break].max()
+
+
+def test_loading_along_y_matches_the_static_solver_along_y(backend):
+    # slow_run's conditions along y (the lattice is 0.74 as long along y as along x)
+    r = tensile_test(LATTICE, strain_rate=1e6, breaking=False, max_strain=2.5e-4, axis="y",
+                     backend=backend)
+    s, h = r.scalars, r.history
+    ref = static.tensile(LATTICE, float(BeamParams().young), float(BeamParams().radius_ratio),
+                         axis="y")
+    assert ref.axis == 1 and s["static_young"] == pytest.approx(ref.young, rel=1e-12)
+    assert s["uts"] > 0 and np.all(h["broken_ratio"] == 0)
+    # the x test's tolerance: a slow ramped run is quasi-static to 1 % (measured 0.1 %)
+    assert abs(s["apparent_modulus"] / ref.young - 1) < 0.01
+    # the strain is along y: the face moves at ε̇ L_y
+    np.testing.assert_allclose(h["strain_rate"][-1], 1e6, rtol=1e-12)
+    assert r.config["loading_axis"] == "y" and r.config["backend"] == backend
+    assert r.config["v_max"] == pytest.approx(1e6 * LATTICE.extent()[1], rel=1e-12)
+
+
+def test_run_file_of_a_y_run_names_its_face_stresses_after_y(tmp_path):
+    r = tensile_test(LATTICE, strain_rate=1e7, breaking=False, max_strain=1e-4, axis="y")
+    path = tmp_path / "y.h5"
+    write_run_file(r, path)
+    with h5py.File(path, "r") as f:
+        names = set(f["history"])
+        assert {"stress_ymin", "stress_ymax"} <= names
+        assert not names & {"stress_xmin", "stress_xmax", "stress_min", "stress_max"}
+    attrs, hist = io.read_run(path)
+    assert attrs["loading_axis"] == "y"
+    assert {"stress_min", "stress_max"} <= set(hist) and "stress_ymin" not in hist
+    np.testing.assert_array_equal(hist["stress_min"], r.history["stress_min"])
+    np.testing.assert_array_equal(hist["stress_max"], r.history["stress_max"])

@@ -4,14 +4,16 @@ and its figures."""
 import csv
 import json
 
+import h5py
 import numpy as np
 import pytest
 
-from jaxdem import cli, io, sweep
+from jaxdem import io
+from jaxdem.cli.app import build_parser, main
+from jaxdem.engine.state import BeamParams
 from jaxdem.sample import triangular_lattice
-from jaxdem.state import BeamParams
-from jaxdem.sweep import TABLE_KEYS, read_sweep
-from jaxdem.tensile import tensile_test
+from jaxdem.tensile.run import tensile_test
+from jaxdem.tensile.sweeps import TABLE_KEYS, read_sweep, sweep
 
 LAT = triangular_lattice(24, 20)
 RATES = [1e7, 3e7]
@@ -47,10 +49,12 @@ def test_sweep_members_equal_single_runs_and_files_hold_them(swept):
     snap = run0["snapshots"][0]
     assert snap["virial_xx"].shape == (LAT.n_particles,) and snap["bond_alive"].dtype == bool
     assert run0["fragments"].sum() <= LAT.n_particles
-    ratio = run0["balance_ratio"]  # σ_Xmin/σ_Xmax over time
+    ratio = run0["balance_ratio"]  # σ_min/σ_max over time
     h = run0["history"]
-    ok = h["stress_xmax"] != 0
-    np.testing.assert_allclose(ratio[ok], h["stress_xmin"][ok] / h["stress_xmax"][ok])
+    ok = h["stress_max"] != 0
+    np.testing.assert_allclose(ratio[ok], h["stress_min"][ok] / h["stress_max"][ok])
+    with h5py.File(d / "s.h5", "r") as f:  # on file the face stresses are named after x
+        assert {"stress_xmin", "stress_xmax"} <= set(f["runs/0000/history"])
     with open(d / "s.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 4 and list(rows[0]) == list(TABLE_KEYS)
@@ -65,7 +69,7 @@ def test_cli_sweep_and_plots(tmp_path, capsys):
     path = tmp_path / "lat.h5"
     io.write_sample(LAT, path)
     out = tmp_path / "cli.h5"
-    rc = cli.main(["sweep", str(path), "--rates", "1e7,3e7", "--protocol", "linear",
+    rc = main(["sweep", str(path), "--rates", "1e7,3e7", "--protocol", "linear",
                    "--max-strain", "2.5e-3", "--out", str(out), "--quiet", "--json"])
     assert rc == 0
     lines = capsys.readouterr().out.strip().splitlines()
@@ -74,19 +78,19 @@ def test_cli_sweep_and_plots(tmp_path, capsys):
     assert (tmp_path / "cli.csv").exists()
     for kind in ("uts", "stress", "broken", "broken-rate", "collapse"):
         png = tmp_path / f"{kind}.png"
-        assert cli.main(["plot", "sweep", str(out), "--kind", kind, "-o", str(png)]) == 0
+        assert main(["plot", "sweep", str(out), "--kind", kind, "-o", str(png)]) == 0
         assert png.stat().st_size > 1000
     png = tmp_path / "field.png"
-    assert cli.main(["plot", "sweep", str(out), "--kind", "field", "--run", "1", "-o", str(png)]) == 0
+    assert main(["plot", "sweep", str(out), "--kind", "field", "--run", "1", "-o", str(png)]) == 0
     assert png.stat().st_size > 1000
-    assert cli.main(["plot", "run", str(out), "--run", "0", "-o", str(tmp_path / "r.png")]) == 0
+    assert main(["plot", "run", str(out), "--run", "0", "-o", str(tmp_path / "r.png")]) == 0
 
 
 def test_cli_defaults_are_the_main_job():
-    parser, _ = cli.build_parser()
+    parser, _ = build_parser()
     a = parser.parse_args(["sweep"])
     assert a.samples == [] and a.rates == "1e5,1e6,1e7,1e8" and a.protocol == "heterogeneous"
-    assert a.out == "sweep.h5" and a.func.__module__ == "jaxdem.cli_sweep"
+    assert a.out == "sweep.h5" and a.func.__module__ == "jaxdem.cli.sweep"
 
 
 @pytest.mark.parametrize("argv, msg", [
@@ -95,6 +99,6 @@ def test_cli_defaults_are_the_main_job():
     (["plot", "sweep", "/nonexistent.h5"], "no such file"),
 ])
 def test_cli_bad_input_is_one_line(argv, msg, capsys):
-    assert cli.main(argv) == 2
+    assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and msg in err[0]

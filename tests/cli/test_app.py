@@ -7,8 +7,10 @@ import sys
 import pytest
 
 from jaxdem import io
-from jaxdem.cli import main
+from jaxdem.cli.app import main
+from jaxdem.engine import native
 from jaxdem.sample import triangular_lattice
+from jaxdem.tensile.static import moduli
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +88,9 @@ def test_malformed_sample_file_one_line(tmp_path, capsys):
 
 
 def test_entry_point_has_no_traceback(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "jaxdem.cli", "static", str(tmp_path / "absent.h5")],
+    # the console script's entry point, jaxdem.cli:main (pyproject [project.scripts])
+    entry = "import sys; from jaxdem.cli import main; sys.exit(main())"
+    r = subprocess.run([sys.executable, "-c", entry, "static", str(tmp_path / "absent.h5")],
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert r.stderr.strip().startswith("jaxdem: error:") and "Traceback" not in r.stderr
@@ -98,8 +102,7 @@ def test_beam_file_feeds_static_and_tensile_and_flags_win(sample_file, tmp_path,
     write(calib, dict(beam_young=1.5e12, beam_poisson=0.25, beam_radius_ratio=0.28,
                       beam_strength=6e9))
     assert main(["static", sample_file, "--beam", str(calib), "--json"]) == 0
-    from jaxdem import statics
-    expected = statics.moduli(io.read_sample(sample_file), 1.5e12, 0.28).young
+    expected = moduli(io.read_sample(sample_file), 1.5e12, 0.28).young
     assert abs(_json(capsys)["young"] / expected - 1) < 1e-12
     out = tmp_path / "run.h5"
     assert main(["tensile", sample_file, "--beam", str(calib), "--beam-strength", "5e9",
@@ -112,14 +115,37 @@ def test_beam_file_feeds_static_and_tensile_and_flags_win(sample_file, tmp_path,
     assert "beam file" in capsys.readouterr().err
 
 
-def test_tensile_reduction_flag_records_the_path_and_gives_the_same_run(sample_file, tmp_path, capsys):
-    from jaxdem import native
+def test_tensile_backend_flag_records_the_backend_and_gives_the_same_run(sample_file, tmp_path,
+                                                                         capsys, backend):
+    # --reduction native became --backend native; --reduction is the JAX step's summation
+    runs = [("jax", "table"), ("jax", "segment_sum"), (backend, "table"), ("auto", "table")]
     uts = {}
-    for red in ("table", "auto"):
-        out = tmp_path / f"run_{red}.h5"
-        assert main(["tensile", sample_file, "--out", str(out), "--json", "--reduction", red,
-                     *TENSILE_FAST]) == 0
-        uts[red] = _json(capsys)["uts"]
+    for b, red in dict.fromkeys(runs):
+        out = tmp_path / f"run_{b}_{red}.h5"
+        assert main(["tensile", sample_file, "--out", str(out), "--json", "--backend", b,
+                     "--reduction", red, *TENSILE_FAST]) == 0
+        uts[b, red] = _json(capsys)["uts"]
         attrs, _ = io.read_run(out)
-        assert attrs["reduction"] == ("native" if red == "auto" and native.available() else "table")
-    assert uts["auto"] == pytest.approx(uts["table"], rel=1e-10)
+        native_run = b == "native" or (b == "auto" and native.available())
+        assert attrs["backend"] == ("native" if native_run else "jax")
+        assert attrs["reduction"] == red
+    for key in uts:
+        assert uts[key] == pytest.approx(uts["jax", "table"], rel=1e-10), key
+
+
+@pytest.mark.parametrize("alias, protocol", [("V0", "static"), ("VL", "linear"),
+                                             ("VH", "heterogeneous")])
+def test_tensile_accepts_the_study_protocol_names(sample_file, tmp_path, alias, protocol):
+    out = tmp_path / "run.h5"
+    assert main(["tensile", sample_file, "--protocol", alias, "--backend", "jax",
+                 "--out", str(out), *TENSILE_FAST]) == 0
+    attrs, hist = io.read_run(out)
+    assert attrs["protocol"] == protocol and attrs["backend"] == "jax"
+    assert attrs["uts"] > 0 and len(hist["stress"]) > 10
+
+
+def test_tensile_axis_flag(sample_file, tmp_path):
+    out = tmp_path / "run.h5"
+    assert main(["tensile", sample_file, "--axis", "y", "--out", str(out), *TENSILE_FAST]) == 0
+    attrs, hist = io.read_run(out)
+    assert attrs["loading_axis"] == "y" and hist["stress_max"].max() > 0
