@@ -18,7 +18,7 @@ rotation signal of small displacements. β uses `atan2`, an octant-reduced polyn
 `bond_law` is the hot path: elementwise on struct-of-arrays inputs (any shape), no dot
 products, so XLA fuses it into a few loops; `forces`/`energy` are the one-bond API
 (tests, the statics Jacobian). The engine calls the module-level interface at the end
-(`law_args`, `loads`, `bond_energy`, `rest_rotation`, `drift_rotation`, `kick_spin`,
+(`law_args`, `law`, `no_law`, `loads`, `bond_energy`, `rest_rotation`, `drift_rotation`, `kick_spin`,
 `DOFS`, `dof_mass`), which every dimension provides.
 """
 
@@ -171,16 +171,23 @@ def law_args(u, rot, geo, k_axial, k_bend) -> tuple:
     return (geo.d0[:, 0], geo.d0[:, 1], geo.L0, dux, duy, rot[geo.i], rot[geo.j], k_axial, k_bend)
 
 
-def loads(args) -> Loads:
-    """`bond_law` on `law_args`, as the engine's `Loads`."""
-    fx, fy, M_i, M_j, N = bond_law(*args)
+def law(args):
+    """`bond_law` on `law_args`: the raw per-bond outputs (what the engine's `lax.cond`
+    returns; `loads` turns them into `Loads` outside it, where XLA fuses the signs and
+    the bending maximum into their consumers instead of materialising them)."""
+    return bond_law(*args)
+
+
+def no_law(args):
+    z = jnp.zeros_like(args[3])
+    return z, z, z, z, z
+
+
+def loads(raw) -> Loads:
+    """The engine's `Loads` from `law`'s outputs."""
+    fx, fy, M_i, M_j, N = raw
     return Loads(force_j=(fx, fy), moment_i=(-M_i,), moment_j=(-M_j,), axial=N,
                  bending=jnp.maximum(jnp.abs(M_i), jnp.abs(M_j)), torsion=None)
-
-
-def no_loads(args) -> Loads:
-    z = jnp.zeros_like(args[3])
-    return Loads(force_j=(z, z), moment_i=(z,), moment_j=(z,), axial=z, bending=z, torsion=None)
 
 
 def bond_energy(args):

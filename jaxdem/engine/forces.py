@@ -1,6 +1,6 @@
 """Beam loads of all bonds, masked breaking, and their reduction onto the DEs.
 
-Bonds are evaluated struct-of-arrays (the dimension's `loads` on (M,) columns: no
+Bonds are evaluated struct-of-arrays (the dimension's `law` on (M,) columns: no
 per-bond vectors, no dot products), so XLA fuses the law into a few vectorised loops.
 The bond-end contributions (force and moment components, i-ends then j-ends) are
 reduced onto the DEs component by component, either by `segment_sum` (a scatter-add;
@@ -38,7 +38,7 @@ def bond_loads(u, rot, intact, geo: Geometry, coef, breaking: bool):
     # force one evaluation) that cost 54 vs 44 cpu ns/bond-step (table) and 70 vs 48
     # (segment_sum) on 78 k bonds; with the cond, 41 and 45. The predicate is real: a
     # sample with no intact bond carries no load. (Under vmap the cond becomes a select.)
-    loads = jax.lax.cond(jnp.any(intact), d.loads, d.no_loads, args)
+    loads = d.loads(jax.lax.cond(jnp.any(intact), d.law, d.no_law, args))
     if breaking:
         sigma = equivalent_stress(loads.axial, loads.bending, coef.A, coef.I, coef.rb,
                                   loads.torsion, None if loads.torsion is None else 2.0 * coef.I)

@@ -90,7 +90,7 @@ def test_interface_loads_are_the_law_with_the_engine_signs():
     d0, du, L0, ti, tj = _config(3, scale=0.1)
     args = tuple(jnp.atleast_1d(x) for x in (d0[0], d0[1], L0, du[0], du[1], ti, tj,
                                              EA / L0, 2 * EI / L0))
-    loads = two.loads(args)
+    loads = two.loads(two.law(args))
     Fj, Mi, Mj, N = two.forces(d0, du, L0, ti, tj, EA, EI)
     np.testing.assert_allclose(jnp.stack([c[0] for c in loads.force_j]), Fj, rtol=1e-15)
     np.testing.assert_allclose(loads.moment_i[0][0], -Mi, rtol=1e-15)  # moments on the DEs
@@ -100,7 +100,7 @@ def test_interface_loads_are_the_law_with_the_engine_signs():
     assert loads.torsion is None
     np.testing.assert_allclose(two.bond_energy(args)[0], two.energy(d0, du, L0, ti, tj, EA, EI),
                                rtol=1e-15)
-    z = two.no_loads(args)
+    z = two.loads(two.no_law(args))
     assert all(float(jnp.abs(c).max()) == 0 for c in (*z.force_j, *z.moment_i, *z.moment_j,
                                                       z.axial, z.bending))
 
