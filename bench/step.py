@@ -40,7 +40,7 @@ from jaxdem.engine import driver, native, sharded
 from jaxdem.engine.state import BeamParams, Params, make_geometry, rest_state
 from jaxdem.sample import dense, triangular_lattice
 from jaxdem.statics import stability
-from jaxdem.tensile import batch, protocols, run as tensile, static as statics
+from jaxdem.tensile import batch as tensile_batch, protocols, run as tensile, static as statics
 from jaxdem.tensile.loading import make_boundary
 from jaxdem.units import Units
 
@@ -192,11 +192,11 @@ def skips(repeat=3, parts=("stride", "field", "static", "early", "batch", "snaps
     # masked finished members of a vmapped batch: early_exit compacts them away
     if 'batch' in parts:
         rates = (1e8, 1e8, 1e8, 2e7)
-        members = [batch.prepare(porous, strain_rate=r, protocol="quasistatic") for r in rates]
+        members = [tensile_batch.prepare(porous, strain_rate=r, protocol="quasistatic") for r in rates]
         out = {}
         for ee in (True, False, True):  # the first call compiles every size
             t0 = time.perf_counter()
-            res, stats = batch.run(members, early_exit=ee, shard=False)
+            res, stats = tensile_batch.run(members, early_exit=ee, shard=False)
             out[ee] = (time.perf_counter() - t0, stats, [r.scalars["uts"] for r in res])
         (_, s0, u0), (_, s1, u1) = out[False], out[True]
         print(f"finished members (batch of {len(rates)}: {rates}) | early_exit off: run "
@@ -205,10 +205,10 @@ def skips(repeat=3, parts=("stride", "field", "static", "early", "batch", "snaps
               f"{s0.run_time_s / s1.run_time_s:.1f}× run; same UTS: {np.allclose(u0, u1, rtol=1e-12)}",
               flush=True)
     # snapshots in a batch (host copies of the state at every chunk end)
-    members = [batch.prepare(porous, strain_rate=2e7, protocol="quasistatic")] * ("snapshots" in parts)
+    members = [tensile_batch.prepare(porous, strain_rate=2e7, protocol="quasistatic")] * ("snapshots" in parts)
     for n_snap in (0, 4, 0, 4) * ("snapshots" in parts):
         t0 = time.perf_counter()
-        batch.run(members, snapshots=n_snap, shard=False)
+        tensile_batch.run(members, snapshots=n_snap, shard=False)
         print(f"snapshots {n_snap}: {time.perf_counter() - t0:.2f} s wall (2e7 member)", flush=True)
 
 

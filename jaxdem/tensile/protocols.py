@@ -29,7 +29,6 @@ import dataclasses
 import math
 import time
 
-import jax.numpy as jnp
 import numpy as np
 
 from jaxdem import defaults
