@@ -8,8 +8,10 @@ readers treat both as optional (r̄ = thickness/2 in 2D when absent).
 
 Run file: root attrs format="jaxdem-run", version=1, the run configuration (with
 `loading_axis`), the sample's SHA-256, results; datasets history/*, optional
-snapshots/NNNN/*. In memory the face stresses are `stress_min`/`stress_max`; in the file
-they are named after the loading axis, `stress_xmin`/`stress_xmax` (or `stress_ymin`...).
+snapshots/NNNN/* (arrays as datasets, the scalars `time` and `step` as attributes of the
+group: `jaxdem.tensile.snapshots`). In memory the face stresses are
+`stress_min`/`stress_max`; in the file they are named after the loading axis,
+`stress_xmin`/`stress_xmax` (or `stress_ymin`...).
 """
 
 from __future__ import annotations
@@ -176,6 +178,31 @@ def read_history(group) -> dict:
     return {memory_history_name(k): group["history"][k][...] for k in group["history"]}
 
 
+def write_snapshots(group, snapshots: list | None) -> None:
+    """snapshots/NNNN/ groups of a run (file or sweep group): each array a dataset, each
+    scalar (time, step) an attribute of the group."""
+    for n, snap in enumerate(snapshots or []):
+        g = group.create_group(f"snapshots/{n:04d}")
+        for k, v in snap.items():
+            if np.ndim(v) == 0:
+                g.attrs[k] = v
+            else:
+                g.create_dataset(k, data=np.asarray(v))
+
+
+def read_snapshots(group) -> list[dict]:
+    """The snapshots of a run file or sweep group, in order: datasets and attributes
+    (Python scalars) of each snapshots/NNNN/ group; files of every jaxdem version (older
+    ones lack velocity, spin, time and step)."""
+    out = []
+    for name in sorted(group.get("snapshots", {})):
+        g = group["snapshots"][name]
+        snap = {k: g[k][...] for k in g}
+        snap.update({k: (v.item() if isinstance(v, np.generic) else v) for k, v in g.attrs.items()})
+        out.append(snap)
+    return out
+
+
 def write_run(path, attrs: dict, history: dict, snapshots: list | None = None) -> Path:
     """Write a run file atomically. `history` maps HISTORY_KEYS to (T,) arrays."""
     missing = [k for k in HISTORY_KEYS if k not in history]
@@ -190,14 +217,12 @@ def write_run(path, attrs: dict, history: dict, snapshots: list | None = None) -
         for k, v in attrs.items():
             f.attrs[k] = attr_value(v)
         write_history(f, history, str(attrs.get("loading_axis", "x")))
-        for n, snap in enumerate(snapshots or []):
-            for k, v in snap.items():
-                f.create_dataset(f"snapshots/{n:04d}/{k}", data=np.asarray(v))
+        write_snapshots(f, snapshots)
     return Path(path)
 
 
 def read_run(path) -> tuple[dict, dict]:
-    """(attrs, history) of a run file."""
+    """(attrs, history) of a run file (its snapshots: `read_snapshots`)."""
     with h5py.File(path, "r") as f:
         if _attr_str(f.attrs.get("format", "")) != RUN_FORMAT:
             raise ValueError(f"{path}: not a {RUN_FORMAT} file")

@@ -15,14 +15,13 @@ import dataclasses
 import time
 
 import jax.numpy as jnp
-import numpy as np
 
 from jaxdem import defaults
 from jaxdem.engine import batch as engine_batch, driver
 from jaxdem.engine.batch import BatchStats
 from jaxdem.engine.state import State, make_geometry, rest_state
 from jaxdem.sample.base import Sample
-from jaxdem.tensile import analysis
+from jaxdem.tensile import analysis, snapshots as snaps
 from jaxdem.tensile.run import Plan, TensileResult, config_for, prepare as prepare_run, summarize
 
 Member = Plan  # one prepared tensile run (host side)
@@ -46,8 +45,9 @@ def run(members: list[Member], *, breaking: bool = True, precision: str = "float
     stop: "broken" (tensile_test's rule), "vanished" (the sweeps') or a
     callable(history) -> reason | None, checked after every chunk when stop_when_broken
     and breaking. snapshots: keep up to this many chunk-end snapshots per member
-    (displacement, rotation, bond mask, virial σ along the loading axis), always
-    including the one nearest the UTS and the last.
+    (displacement, rotation, velocity, spin, bond mask, time, step and the virial σ along
+    the loading axis; `jaxdem.tensile.snapshots`), always including the one nearest the
+    UTS and the last.
     """
     if not members:
         return [], BatchStats()
@@ -76,9 +76,8 @@ def run(members: list[Member], *, breaking: bool = True, precision: str = "float
     def snapshot(state, lane, i, hist):
         if not snapshots:
             return None
-        nn, mm = members[i].sample.n_particles, members[i].sample.n_bonds
-        return dict(time=float(hist["time"][-1]), u=np.asarray(state.u[lane, :nn]),
-                    rot=np.asarray(state.rot[lane, :nn]), intact=np.asarray(state.intact[lane, :mm]))
+        return snaps.chunk_end(state, hist["time"][-1], lane, members[i].sample.n_particles,
+                               members[i].sample.n_bonds)
 
     def label(i):
         return members[i].label or f"{members[i].strain_rate:g} 1/s"
@@ -101,22 +100,15 @@ def run(members: list[Member], *, breaking: bool = True, precision: str = "float
     return results, stats
 
 
-def _pick_snapshots(snaps, n, t_uts, res: TensileResult, member: Member):
-    if not n or not snaps:
-        return []
-    times = np.array([s["time"] for s in snaps])
-    picks = {int(np.argmin(np.abs(times - t_uts))), len(snaps) - 1}
-    for t in np.linspace(times[0], times[-1], max(n - len(picks), 0) + 2)[1:-1]:
-        if len(picks) >= n:
-            break
-        picks.add(int(np.argmin(np.abs(times - t))))
+def _pick_snapshots(records, n, t_uts, res: TensileResult, member: Member):
+    """Up to `n` of a member's chunk-end records (`snapshots.pick`) as snapshots, each
+    with its virial σ along the loading axis (`virial_xx`)."""
     a = member.axis
     out = []
-    for k in sorted(picks)[:n]:
-        s = snaps[k]
-        st = dataclasses.replace(res.state, u=jnp.asarray(s["u"]), rot=jnp.asarray(s["rot"]),
-                                 intact=jnp.asarray(s["intact"]))
+    for k in snaps.pick_indices([r["time"] for r in records], n, t_uts):
+        r = records[k]
+        st = dataclasses.replace(res.state, u=jnp.asarray(r["u"]), rot=jnp.asarray(r["rot"]),
+                                 intact=jnp.asarray(r["intact"]))
         vir = analysis.virial_of_result(res, member.sample, st)
-        out.append(dict(time=s["time"], displacement=s["u"] * res.units.length,
-                        rotation=s["rot"], bond_alive=s["intact"], virial_xx=vir[:, a, a]))
+        out.append(dict(snaps.to_snapshot(r, res.units), virial_xx=vir[:, a, a]))
     return out

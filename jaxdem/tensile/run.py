@@ -5,7 +5,8 @@ equilibrium time from a static solve, the face velocity, the step limit and the
 protocol's initial field: a `Plan`. `tensile_test` runs a plan with the engine's chunk
 driver until the sample is broken or a user limit is reached; `summarize` turns the
 history into a `TensileResult` — the same function for single runs and batch members
-(`jaxdem.tensile.batch`). `write_run_file` stores it (docs/model.md §7).
+(`jaxdem.tensile.batch`). `write_run_file` stores it (docs/model.md §7), with its snapshots
+(`jaxdem.tensile.snapshots`).
 """
 
 from __future__ import annotations
@@ -23,10 +24,11 @@ from jaxdem.engine.state import BeamParams, Params, State, make_geometry, rest_s
 from jaxdem.io import files as io
 from jaxdem.sample.base import AXES, Sample
 from jaxdem.statics import stability
-from jaxdem.tensile import analysis, protocols, static as statics
+from jaxdem.tensile import analysis, protocols, snapshots as snaps, static as statics
 from jaxdem.tensile.loading import check_axis, check_protocol, linear_field, make_boundary
 from jaxdem.units import Units
 from jaxdem.version import __version__
+
 
 @dataclasses.dataclass
 class TensileResult:
@@ -35,7 +37,7 @@ class TensileResult:
     config: dict  # every parameter of the run
     state: State  # final state (internal units)
     units: Units
-    snapshots: list = dataclasses.field(default_factory=list)  # kept states (sweeps)
+    snapshots: list = dataclasses.field(default_factory=list)  # kept chunk-end states (SI)
     sample: Sample | None = None
     fragments: dict | None = None  # set by the sweeps
     batch: int | None = None  # the sweep batch it ran in
@@ -287,7 +289,7 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
                  ramp_time: float | None = None, axis=defaults.LOADING_AXIS,
                  backend: str = defaults.BACKEND, reduction: str = defaults.REDUCTION,
                  stop_when_broken: bool = True, energies: bool = True,
-                 progress: bool = False) -> TensileResult:
+                 snapshots: int = 0, progress: bool = False) -> TensileResult:
     """Dynamic uniaxial tension of `sample` along `axis` ("x" or "y" in 2D).
 
     strain_rate: ε̇ = V_max/L [1/s]; protocol: static | linear | quasistatic |
@@ -298,8 +300,12 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
     ≈ 2000 records); ramp_time: the static protocol's rise time [s] (default t_eq);
     backend: "auto" | "jax" | "native" (`jaxdem.engine.backends`); reduction: the JAX
     step's "table" or "segment_sum"; energies: record the strain energy (one extra bond
-    pass per record; False records zeros).
+    pass per record; False records zeros); snapshots: keep up to this many chunk-end
+    states as `result.snapshots` (the one nearest the UTS, the last, the rest spread in
+    time; `jaxdem.tensile.snapshots`).
     """
+    if int(snapshots) < 0:
+        raise ValueError(f"snapshots must be >= 0, got {snapshots!r}")
     wall0 = time.perf_counter()
     plan = prepare(sample, strain_rate=strain_rate, protocol=protocol, beam=beam,
                    density=density, breaking=breaking, max_strain=max_strain,
@@ -313,11 +319,21 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
                                 omega=jnp.asarray(w, cfg.dtype))
     state = driver.initial_state(state, geo, params, cfg)
     rule = plan.stop_rule(cfg.stride) if stop_when_broken and breaking else None
+    ends: list[dict] = []  # host copies of the chunk-end states (when snapshots are kept)
+
+    def stop(h, s):
+        if snapshots:
+            ends.append(snaps.chunk_end(s, h["time"][-1]))
+        return None if rule is None else rule(h)
+
     traj = driver.simulate(state, geo, params, boundary, cfg, plan.n_limit,
-                           stop=None if rule is None else (lambda h, s: rule(h)), progress=progress)
-    return summarize(plan, [traj.history], traj.state, traj.stop_reason, cfg,
-                     compile_time_s=traj.compile_time_s, run_time_s=traj.run_time_s,
-                     lane_steps=traj.n_steps, wall_time_s=time.perf_counter() - wall0)
+                           stop=stop if snapshots or rule is not None else None,
+                           progress=progress)
+    res = summarize(plan, [traj.history], traj.state, traj.stop_reason, cfg,
+                    compile_time_s=traj.compile_time_s, run_time_s=traj.run_time_s,
+                    lane_steps=traj.n_steps, wall_time_s=time.perf_counter() - wall0)
+    res.snapshots = snaps.pick(ends, int(snapshots), res.scalars["time_at_uts"], cfg.units)
+    return res
 
 
 def write_run_file(result: TensileResult, path, sample_path=None, sample_sha256=None) -> None:
@@ -327,7 +343,5 @@ def write_run_file(result: TensileResult, path, sample_path=None, sample_sha256=
     attrs["sample_file"] = str(sample_path) if sample_path else "embedded"
     attrs["sample_sha256"] = sample_sha256 or (io.sha256(sample_path) if sample_path else "")
     attrs["package_version"] = __version__
-    snaps = [dict(displacement=np.asarray(result.state.u) * result.units.length,
-                  rotation=np.asarray(result.state.rot),
-                  bond_alive=np.asarray(result.state.intact))]
-    io.write_run(path, attrs, result.history, snapshots=snaps)
+    kept = list(result.snapshots) or [snaps.final(result)]
+    io.write_run(path, attrs, result.history, snapshots=kept)

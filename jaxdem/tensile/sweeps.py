@@ -11,8 +11,8 @@ normalisation (ε̇0 ∝ 1/√ρ, 1/√E).
 
 Files: one HDF5 sweep file (root attrs format="jaxdem-sweep", version=1, the fits as
 JSON; a group `runs/NNNN` per member laid out as a run file (docs/model.md §7): its attrs,
-`history/*`, `snapshots/NNNN/*`, plus `fragments/sizes` and `diagnostics/balance_ratio`
-(σ_min/σ_max per record)) and a tidy CSV, one row per run.
+`history/*`, `snapshots/NNNN/*` (`jaxdem.tensile.snapshots`), plus `fragments/sizes` and
+`diagnostics/balance_ratio` (σ_min/σ_max per record)) and a tidy CSV, one row per run.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from jaxdem.io import files as io
 from jaxdem.sample.base import Sample
 from jaxdem.tensile import analysis, batch
 from jaxdem.tensile.kimberley import fit_kimberley
+from jaxdem.tensile.snapshots import final as final_snapshot
 from jaxdem.version import __version__
 
 DEFAULT_RATES = (1e5, 1e6, 1e7, 1e8)
@@ -242,21 +243,12 @@ def write_sweep(result: SweepResult, path) -> Path:
             io.write_history(g, r.history, r.config["loading_axis"])
             g.create_dataset("fragments/sizes", data=np.asarray(r.fragments["sizes"], np.int64))
             g.create_dataset("diagnostics/balance_ratio", data=analysis.balance_ratio(r.history))
-            snaps = list(r.snapshots)
-            if not snaps:  # the final state, as write_run_file stores it, with its virial
+            kept = list(r.snapshots)
+            if not kept:  # the final state, as write_run_file stores it, with its virial
                 a = "xyz".index(r.config["loading_axis"])
-                snaps = [dict(time=float(r.history["time"][-1]),
-                              displacement=np.asarray(r.state.u) * r.units.length,
-                              rotation=np.asarray(r.state.rot),
-                              bond_alive=np.asarray(r.state.intact),
-                              virial_xx=analysis.virial_of_result(r, r.sample)[:, a, a])]
-            for n, snap in enumerate(snaps):
-                sg = g.create_group(f"snapshots/{n:04d}")
-                for key, v in snap.items():
-                    if key == "time":
-                        sg.attrs["time"] = float(v)
-                    else:
-                        sg.create_dataset(key, data=np.asarray(v))
+                kept = [dict(final_snapshot(r),
+                             virial_xx=analysis.virial_of_result(r, r.sample)[:, a, a])]
+            io.write_snapshots(g, kept)
     return path
 
 
@@ -273,10 +265,7 @@ def read_sweep(path) -> dict:
         runs = []
         for name in sorted(f.get("runs", {})):
             g = f["runs"][name]
-            snaps = []
-            for sn in sorted(g.get("snapshots", {})):
-                sg = g["snapshots"][sn]
-                snaps.append(dict({k: sg[k][...] for k in sg}, time=float(sg.attrs.get("time", np.nan))))
+            snaps = [dict(sn, time=float(sn.get("time", np.nan))) for sn in io.read_snapshots(g)]
             runs.append(dict(attrs={k: (v.decode() if isinstance(v, bytes) else v) for k, v in g.attrs.items()},
                              history=io.read_history(g),
                              snapshots=snaps,
