@@ -1,4 +1,5 @@
-"""The `jaxdem` command line: static, tensile, generate, plot (and what later issues add).
+"""The `jaxdem` command line: static, tensile, generate, plot, and the REGISTER modules
+(calibrate, sweep, export).
 
 Errors exit non-zero with one line on stderr, never a traceback. `--json` prints one JSON
 object on the last line of stdout. Every value a run used is recorded in its run file.
@@ -12,7 +13,7 @@ from pathlib import Path
 
 import calibration.cli
 from jaxdem import defaults
-from jaxdem.cli import generate, sweep
+from jaxdem.cli import export, generate, sweep
 from jaxdem.cli.common import (CLIError, add_beam_args, add_engine_args, beam_from_args, emit_json,
                                load_sample)
 from jaxdem.engine.driver import NonFiniteError
@@ -43,19 +44,24 @@ def _static(args) -> int:
 TENSILE_KEYS = ("strain_rate", "protocol", "beam", "beam_young", "beam_poisson", "beam_radius_ratio",
                 "beam_strength", "density", "no_breaking", "max_strain", "max_steps",
                 "max_time", "dt_fraction", "precision", "record_every", "ramp_time", "axis",
-                "backend", "reduction", "quiet")
+                "backend", "reduction", "quiet", "snapshots", "vtk")
 
 
 def _tensile(args) -> int:
     if args.out and Path(args.out).is_dir():
         raise CLIError(f"--out {args.out} is a directory")
+    if args.vtk and not args.out:
+        raise CLIError("--vtk needs --out (the VTKHDF file is written beside the run file)")
+    if args.snapshots < 0:
+        raise CLIError(f"--snapshots must be >= 0, got {args.snapshots}")
     sample = load_sample(args.sample)
     res = tensile.tensile_test(
         sample, strain_rate=args.strain_rate, protocol=args.protocol, beam=beam_from_args(args),
         density=args.density, breaking=not args.no_breaking, max_strain=args.max_strain,
         max_steps=args.max_steps, max_time=args.max_time, dt_fraction=args.dt_fraction,
         precision=args.precision, record_every=args.record_every, ramp_time=args.ramp_time,
-        axis=args.axis, backend=args.backend, reduction=args.reduction, progress=not args.quiet)
+        axis=args.axis, backend=args.backend, reduction=args.reduction,
+        snapshots=args.snapshots, progress=not args.quiet)
     s = res.scalars
     sample_path = args.sample or defaults.sample_path("dense")
     if args.out:
@@ -66,6 +72,8 @@ def _tensile(args) -> int:
           f"{s['apparent_modulus'] / 1e9:.4g} GPa, broken {100 * s['broken_ratio']:.3g} %; "
           f"{s['n_steps']} steps of {s['dt']:.3g} s in {s['wall_time_s']:.3g} s "
           f"({s['stop_reason']})" + (f" -> {args.out}" if args.out else ""))
+    if args.vtk:
+        export.write_vtk(args.out)
     if args.json:
         keys = ("uts", "strain_at_uts", "strain_rate_at_uts", "apparent_modulus", "broken_ratio",
                 "n_steps", "dt", "compile_time_s", "step_time_s", "wall_time_s")
@@ -103,6 +111,10 @@ def _add_tensile(sub):
                    help="velocity rise time of the static protocol [s] (default t_eq)")
     p.add_argument("--config", metavar="FILE.toml",
                    help="TOML file with any of these options (underscored names); flags override it")
+    p.add_argument("--snapshots", type=int, default=0, metavar="N",
+                   help="keep up to N chunk-end states in the run file, the UTS and the last "
+                        "among them (default: the final state only)")
+    export.add_vtk_flag(p, "OUT with suffix .vtkhdf")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     p.set_defaults(func=_tensile, config_keys=TENSILE_KEYS)
@@ -158,7 +170,7 @@ def build_parser():
 
 
 # modules with `register(subparsers, plot_subparsers) -> {name: parser}`
-REGISTER = [calibration.cli, sweep]
+REGISTER = [calibration.cli, sweep, export]
 
 
 def main(argv=None) -> int:

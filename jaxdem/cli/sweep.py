@@ -1,4 +1,5 @@
-"""`jaxdem sweep` and `jaxdem plot run|sweep` (registered through jaxdem.cli.app.REGISTER).
+"""`jaxdem sweep` and `jaxdem plot run|sweep` (registered through jaxdem.cli.app.REGISTER;
+`--vtk` also writes the runs' snapshots for ParaView, `jaxdem.cli.export`).
 
 `jaxdem sweep` with no arguments is the main job: the embedded porous sample, rates
 1e5–1e8 1/s, the heterogeneous protocol; it writes sweep.h5, sweep.csv and the UTS–rate
@@ -14,6 +15,7 @@ import numpy as np
 
 from jaxdem import defaults
 from jaxdem.cli.common import add_beam_args, add_engine_args, beam_from_args, emit_json
+from jaxdem.cli.export import add_vtk_flag, write_vtk
 from jaxdem.engine.state import BeamParams
 from jaxdem.io import files as io
 from jaxdem.tensile.sweeps import SWEEP_FORMAT, read_sweep, sweep
@@ -59,6 +61,8 @@ def _sweep(args) -> int:
         print(f"Kimberley fit [{k}]: σ0 = {f.sigma0 / 1e6:.4g} ± {f.sigma0_err / 1e6:.2g} MPa, "
               f"ε̇0 = {f.rate0:.3g} ± {f.rate0_err:.2g} 1/s (rms {100 * f.rms_rel:.2g} %)")
     print(f"{len(r.table)} runs in {r.wall_time_s:.3g} s -> {r.h5_path}, {r.csv_path}, {plot}")
+    if args.vtk:
+        write_vtk(r.h5_path)
     if args.json:
         first = next(iter(r.fits.values()), None)
         emit_json(dict(n_runs=len(r.table), out=str(r.h5_path), csv=str(r.csv_path), plot=plot,
@@ -94,7 +98,7 @@ def _records(path, run_index=None):
 
 def _run_snapshots(path):
     with h5py.File(path, "r") as f:
-        return [{k: g[k][...] for k in g} for _, g in sorted(f.get("snapshots", {}).items())]
+        return io.read_snapshots(f)
 
 
 def _rows(runs):
@@ -189,6 +193,7 @@ def register(sub, plot_sub) -> dict:
     p.add_argument("--no-shard", action="store_true", help="do not shard batches over the devices")
     p.add_argument("--no-early-exit", action="store_true", help="keep finished members in their batch")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_vtk_flag(p, "OUT_runKKKK.vtkhdf per run")
     p.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     p.set_defaults(func=_sweep)
 
