@@ -76,7 +76,8 @@ def sha256(path) -> str:
     return h.hexdigest()
 
 
-def _attr_str(v):
+def attr_str(v) -> str:
+    """An HDF5 string attribute (or dataset value) as a str, whether h5py gives bytes or str."""
     return v.decode() if isinstance(v, bytes) else str(v)
 
 
@@ -91,7 +92,7 @@ def read_sample(path) -> Sample:
         raise SampleError(f"{path}: not a readable HDF5 file ({e})") from None
     with f:
         a = f.attrs
-        fmt = _attr_str(a.get("format", ""))
+        fmt = attr_str(a.get("format", ""))
         if fmt != SAMPLE_FORMAT:
             raise SampleError(f"{path}: attribute format is {fmt!r}, expected {SAMPLE_FORMAT!r}")
         if int(a.get("version", -1)) != VERSION:
@@ -224,8 +225,8 @@ def write_run(path, attrs: dict, history: dict, snapshots: list | None = None) -
 def read_run(path) -> tuple[dict, dict]:
     """(attrs, history) of a run file (its snapshots: `read_snapshots`)."""
     with h5py.File(path, "r") as f:
-        if _attr_str(f.attrs.get("format", "")) != RUN_FORMAT:
+        if attr_str(f.attrs.get("format", "")) != RUN_FORMAT:
             raise ValueError(f"{path}: not a {RUN_FORMAT} file")
-        attrs = {k: (_attr_str(v) if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        attrs = {k: (attr_str(v) if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         hist = read_history(f)
     return attrs, hist

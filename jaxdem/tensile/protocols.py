@@ -59,12 +59,32 @@ class VelocityField:
     diagnostics: dict
 
 
-def _key(sample: Sample, beam: BeamParams, de_density: float, *rest) -> tuple:
-    return (fingerprint(sample), float(beam.young), float(beam.poisson),
-            float(beam.radius_ratio), float(de_density)) + tuple(rest)
-
-
 _CACHE: dict[tuple, VelocityField] = {}
+CACHE_SIZE = 32  # fields kept (one per sample, beam set and density)
+
+
+def field_key(sample: Sample, beam: BeamParams, de_density: float, *,
+              v_max0: float = PRELIMINARY_VELOCITY, tolerance: float = BALANCE_TOLERANCE,
+              dt_fraction: float = defaults.DT_FRACTION, precision: str = "float64",
+              max_transits: float = 40.0, ramp_time: float | None = None,
+              average: bool = False, axis="x") -> tuple:
+    """The cache key of `heterogeneous_field` for these arguments (its own defaults): the
+    sample's fingerprint, the beam's E_B, ν_B, λ (not σ_B^f: the preliminary run breaks
+    nothing), ρ_DE and the run's settings."""
+    return (fingerprint(sample), float(beam.young), float(beam.poisson),
+            float(beam.radius_ratio), float(de_density), v_max0, tolerance, dt_fraction,
+            precision, max_transits, ramp_time, average, check_axis(sample, axis))
+
+
+def cache_field(key: tuple, field: VelocityField) -> VelocityField:
+    """Keep `field` (computed elsewhere, e.g. by a cluster task) under `key` (`field_key`),
+    so that `heterogeneous_field` with those arguments returns it; a field already cached
+    under the key is kept and returned."""
+    if key not in _CACHE:
+        if len(_CACHE) >= CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = field
+    return _CACHE[key]
 
 
 def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
@@ -82,8 +102,9 @@ def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
     balanced window instead of the study's instantaneous field; axis: loading axis.
     """
     a = check_axis(sample, axis)
-    key = _key(sample, beam, de_density, v_max0, tolerance, dt_fraction, precision,
-               max_transits, ramp_time, average, a)
+    key = field_key(sample, beam, de_density, v_max0=v_max0, tolerance=tolerance,
+                    dt_fraction=dt_fraction, precision=precision, max_transits=max_transits,
+                    ramp_time=ramp_time, average=average, axis=a)
     if cache and key in _CACHE:
         return _CACHE[key]
     wall0 = time.perf_counter()
@@ -142,9 +163,7 @@ def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
                 steps=int(n_rec * stride), wall_time_s=time.perf_counter() - wall0, history=h)
     field = VelocityField(velocity=velocity, spin=spin, diagnostics=diag)
     if cache:
-        if len(_CACHE) > 32:
-            _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = field
+        cache_field(key, field)
     return field
 
 

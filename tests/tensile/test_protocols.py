@@ -9,6 +9,7 @@ import pytest
 
 from jaxdem import defaults, io
 from jaxdem.engine.state import BeamParams
+from jaxdem.sample import triangular_lattice
 from jaxdem.sample.base import faces
 from jaxdem.tensile import protocols
 from jaxdem.tensile.run import initial_velocity, tensile_test
@@ -97,3 +98,18 @@ def test_static_protocol_is_out_of_equilibrium_at_high_rate():
     assert s["equilibrium_rate_max"] < 1e8 / 10
     assert s["t_fail_over_t_eq"] < 1  # fails while X_max is still ramping up
     assert s["strain_rate_at_uts"] < 0.9e8
+
+
+def test_a_field_computed_elsewhere_is_found_in_the_cache():
+    """What a cluster task does (`jaxdem.tensile.sweepfile.install_fields`): a field put
+    under `field_key` is the one `heterogeneous_field` returns, whatever σ_B^f."""
+    lat = triangular_lattice(7, 6)  # a sample no other test's cache entry is keyed on
+    rho = lat.de_density
+    field = protocols.VelocityField(velocity=np.zeros((lat.n_particles, 2)),
+                                    spin=np.zeros(lat.n_particles), diagnostics={})
+    key = protocols.field_key(lat, BeamParams(strength=1e9), rho, dt_fraction=0.11, axis="x")
+    assert protocols.cache_field(key, field) is field
+    assert protocols.heterogeneous_field(lat, BEAM, rho, dt_fraction=0.11) is field  # no run
+    assert protocols.cache_field(key, protocols.quasistatic_field(lat)) is field  # kept
+    other = protocols.field_key(lat, BEAM, rho, dt_fraction=0.11, precision="float32")
+    assert other != key
