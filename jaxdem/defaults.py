@@ -27,6 +27,9 @@ RECORDS_PER_CHUNK = 64  # host checks (stop rules, finiteness, progress) every 6
 MODULUS_WINDOW = 2e-4  # strain window of the apparent modulus fit
 LOADING_AXIS = "x"  # tensile tests pull along x unless told otherwise
 
+SWEEP_RETRIES = 2  # Dask retries of a sweep task that raised (docs/cluster.md)
+ALLOWED_FAILURES = 3  # worker deaths a sweep task survives (Dask's own default)
+
 DATA = Path(__file__).parent / "data"
 
 

@@ -13,6 +13,12 @@ Files: one HDF5 sweep file (root attrs format="jaxdem-sweep", version=1, the fit
 JSON; a group `runs/NNNN` per member laid out as a run file (docs/model.md §7): its attrs,
 `history/*`, `snapshots/NNNN/*` (`jaxdem.tensile.snapshots`), plus `fragments/sizes` and
 `diagnostics/balance_ratio` (σ_min/σ_max per record)) and a tidy CSV, one row per run.
+
+With a sweep file (`out=`), a Dask client (`client=`) or `resume=True` the sweep is run by
+`jaxdem.tensile.sweepfile` (and `jaxdem.tensile.cluster`): the plan is written up front,
+each member as it finishes, a member that fails on its own is recorded and the sweep goes
+on, and an interrupted sweep is resumed (docs/cluster.md). Without them it runs here, in
+this process, and returns the results only.
 """
 
 from __future__ import annotations
@@ -60,9 +66,13 @@ class SweepResult:
     wall_time_s: float
     h5_path: Path | None = None
     csv_path: Path | None = None
+    failed: dict = dataclasses.field(default_factory=dict)  # run -> reason (sweep files)
 
 
-def _as_samples(samples, labels):
+def load_samples(samples=None, labels=None) -> list[tuple]:
+    """(Sample, label, file path or "", SHA-256 or "") per sample of a sweep: Samples or
+    file paths (default: the embedded porous sample); labels default to sampleK or the
+    file's stem."""
     if samples is None:
         samples = [defaults.sample_path("porous")]
     if isinstance(samples, (str, Path, Sample)):
@@ -105,6 +115,7 @@ def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
           records: int | None = None, backend: str = defaults.BACKEND,
           reduction: str = defaults.REDUCTION,
           stop_when_broken: bool = True, stop="vanished", progress: bool = False,
+          client=None, resume: bool = False, retries: int = defaults.SWEEP_RETRIES,
           **options) -> SweepResult:
     """Run the tensile test for every sample × beam × density × rate.
 
@@ -118,14 +129,34 @@ def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
     dt_fraction, ramp_time, axis (as for tensile_test); record_every / records: steps
     per history record and records per chunk (a chunk is where stops are checked and
     snapshots taken; default tensile_test's ≈ 2000 records, 100 per chunk).
+    client: run the batches as tasks on a Dask cluster: a `distributed.Client`, a cluster
+    object, or a spec "local[:N]" | "tcp://HOST:PORT" | "slurm" | "pbs"
+    (`jaxdem.tensile.cluster`; the extra `cluster`); retries: Dask's retries per task;
+    resume: run only the members the sweep file `out` lacks. With `out`, a client or
+    resume the sweep file is written member by member and survives failures
+    (`jaxdem.tensile.sweepfile`; the result then also has `failed`, `tasks`, `resumed`).
     """
+    kw = dict(beams=beams, densities=densities, labels=labels, out=out, csv_path=csv_path,
+              group_ratio=group_ratio, max_batch=max_batch, shard=shard, early_exit=early_exit,
+              snapshots=snapshots, fragment_min=fragment_min, breaking=breaking,
+              precision=precision, record_every=record_every, records=records, backend=backend,
+              reduction=reduction, stop_when_broken=stop_when_broken, stop=stop,
+              progress=progress, resume=resume, **options)
+    # the surviving sweep file and the Dask executor sit above this module (they use its
+    # table, groups and run groups): imported here, where they are asked for
+    if client is not None:
+        from jaxdem.tensile import cluster
+        return cluster.sweep(client, samples, rates, protocol, retries=retries, **kw)
+    if out or resume:
+        from jaxdem.tensile import sweepfile
+        return sweepfile.run_sweep(samples, rates, protocol, **kw)
     wall0 = time.perf_counter()
     rates = [float(r) for r in np.atleast_1d(rates)]
     if not rates:
         raise ValueError("no strain rates given")
     beams = list(beams) if beams else [BeamParams()]
     densities = list(densities) if densities else [None]
-    samp = _as_samples(samples, labels)
+    samp = load_samples(samples, labels)
     members, meta = [], []
     for (s, label, path, sha) in samp:
         for bi, b in enumerate(beams):
@@ -148,26 +179,31 @@ def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
         for i, r in zip(idx, res):
             r.batch = g
             runs[i] = r
-    table = []
-    for k, (m, r, mt) in enumerate(zip(members, runs, meta)):
-        fr = analysis.fragment_stats(m.sample.n_particles, m.sample.pairs,
-                                     np.asarray(r.state.intact), fragment_min)
-        r.fragments = fr
-        row = dict(run=k, label=mt["label"], batch=r.batch, void_fraction=m.sample.void_fraction(),
-                   density=m.rho, sample_file=mt["sample_file"], sample_sha256=mt["sample_sha256"])
-        row.update({key: v for key, v in r.config.items() if key in TABLE_KEYS and key not in row})
-        row.update({key: v for key, v in r.scalars.items() if key in TABLE_KEYS})
-        row.update({key: v for key, v in fr.items() if key != "sizes"})
-        table.append({key: _plain(row.get(key, float("nan"))) for key in TABLE_KEYS})
+    table = [member_row(k, m, r, mt, fragment_min)
+             for k, (m, r, mt) in enumerate(zip(members, runs, meta))]
     fits = fit_series(table)
     result = SweepResult(runs=runs, table=table, fits=fits, stats=stats,
                          wall_time_s=time.perf_counter() - wall0)
-    if out:
-        result.h5_path = write_sweep(result, out)
-        result.csv_path = write_csv(table, csv_path or Path(out).with_suffix(".csv"))
-    elif csv_path:
+    if csv_path:
         result.csv_path = write_csv(table, csv_path)
     return result
+
+
+def member_row(k: int, plan: batch.Member, result, meta: dict,
+               fragment_min: int = analysis.FRAGMENT_MIN_DE) -> dict:
+    """The table row (TABLE_KEYS) of member `k`: its plan, its TensileResult (whose
+    `fragments` it sets) and `meta` (label, sample_file, sample_sha256)."""
+    s = plan.sample
+    fr = analysis.fragment_stats(s.n_particles, s.pairs, np.asarray(result.state.intact),
+                                 fragment_min)
+    result.fragments = fr
+    row = dict(run=k, label=meta["label"], batch=result.batch, void_fraction=s.void_fraction(),
+               density=plan.rho, sample_file=meta["sample_file"],
+               sample_sha256=meta["sample_sha256"])
+    row.update({key: v for key, v in result.config.items() if key in TABLE_KEYS and key not in row})
+    row.update({key: v for key, v in result.scalars.items() if key in TABLE_KEYS})
+    row.update({key: v for key, v in fr.items() if key != "sizes"})
+    return {key: _plain(row.get(key, float("nan"))) for key in TABLE_KEYS}
 
 
 def _plain(v):
@@ -228,28 +264,32 @@ def write_sweep(result: SweepResult, path) -> Path:
         f.attrs["wall_time_s"] = result.wall_time_s
         f.attrs["fits"] = json.dumps({k: v.as_dict() for k, v in result.fits.items()})
         for k, (r, row) in enumerate(zip(result.runs, result.table)):
-            g = f.create_group(f"runs/{k:04d}")
-            attrs = dict(r.config)
-            attrs.update(r.scalars)
-            attrs.update({key: row[key] for key in ("fragments", "components", "loose",
-                                                    "largest_fraction", "sample_file",
-                                                    "sample_sha256", "void_fraction", "batch")})
-            attrs["density_material"] = row["density"]
-            g.attrs["format"] = io.RUN_FORMAT
-            g.attrs["version"] = io.VERSION
-            g.attrs["package_version"] = __version__
-            for key, v in attrs.items():
-                g.attrs[key] = io.attr_value(v)
-            io.write_history(g, r.history, r.config["loading_axis"])
-            g.create_dataset("fragments/sizes", data=np.asarray(r.fragments["sizes"], np.int64))
-            g.create_dataset("diagnostics/balance_ratio", data=analysis.balance_ratio(r.history))
-            kept = list(r.snapshots)
-            if not kept:  # the final state, as write_run_file stores it, with its virial
-                a = "xyz".index(r.config["loading_axis"])
-                kept = [dict(final_snapshot(r),
-                             virial_xx=analysis.virial_of_result(r, r.sample)[:, a, a])]
-            io.write_snapshots(g, kept)
+            write_run_group(f.create_group(f"runs/{k:04d}"), r, row)
     return path
+
+
+def write_run_group(g, r, row: dict) -> None:
+    """Member `r` (a TensileResult with `fragments` and `sample`) with its table row as a
+    run group `g` (an h5py group or file) of a sweep file (layout: the module docstring)."""
+    attrs = dict(r.config)
+    attrs.update(r.scalars)
+    attrs.update({key: row[key] for key in ("fragments", "components", "loose",
+                                            "largest_fraction", "sample_file",
+                                            "sample_sha256", "void_fraction", "batch")})
+    attrs["density_material"] = row["density"]
+    g.attrs["format"] = io.RUN_FORMAT
+    g.attrs["version"] = io.VERSION
+    g.attrs["package_version"] = __version__
+    for key, v in attrs.items():
+        g.attrs[key] = io.attr_value(v)
+    io.write_history(g, r.history, r.config["loading_axis"])
+    g.create_dataset("fragments/sizes", data=np.asarray(r.fragments["sizes"], np.int64))
+    g.create_dataset("diagnostics/balance_ratio", data=analysis.balance_ratio(r.history))
+    kept = list(r.snapshots)
+    if not kept:  # the final state, as write_run_file stores it, with its virial
+        a = "xyz".index(r.config["loading_axis"])
+        kept = [dict(final_snapshot(r), virial_xx=analysis.virial_of_result(r, r.sample)[:, a, a])]
+    io.write_snapshots(g, kept)
 
 
 def read_sweep(path) -> dict:
