@@ -3,23 +3,38 @@
 
 `jaxdem sweep` with no arguments is the main job: the embedded porous sample, rates
 1e5–1e8 1/s, the heterogeneous protocol; it writes sweep.h5, sweep.csv and the UTS–rate
-figure with its Kimberley fit (sweep_uts.png), and prints one line per run.
+figure with its Kimberley fit (sweep_uts.png), and prints one line per run. The sweep file
+is written member by member (`jaxdem.tensile.sweepfile`): `--resume` after a failure;
+`--cluster` runs the batches on Dask (`jaxdem.tensile.cluster`); `--config FILE.toml`
+supplies any option and the cluster's `[slurm]`/`[pbs]`/`[local]` table (docs/cluster.md).
+An unfinished sweep exits with status 3, an interrupted one with 130.
 """
 
 from __future__ import annotations
 
+import contextlib
+import sys
 from pathlib import Path
 
 import h5py
 import numpy as np
 
 from jaxdem import defaults
-from jaxdem.cli.common import add_beam_args, add_engine_args, beam_from_args, emit_json
+from jaxdem.cli.common import CLIError, add_beam_args, add_engine_args, beam_from_args, emit_json
 from jaxdem.cli.export import add_vtk_flag, write_vtk
 from jaxdem.engine.state import BeamParams
 from jaxdem.io import files as io
+from jaxdem.tensile import cluster
+from jaxdem.tensile.sweepfile import SweepIncomplete
 from jaxdem.tensile.sweeps import SWEEP_FORMAT, read_sweep, sweep
 from jaxdem.viz import run as plot_run
+
+CLUSTER_TABLES = ("slurm", "pbs", "local")  # TOML tables of the cluster's own options
+SWEEP_KEYS = ("samples", "rates", "protocol", "beam", "beam_young", "beam_poisson",
+              "beam_radius_ratio", "beam_strength", "beam_youngs", "densities", "out", "csv",
+              "plot", "snapshots", "max_strain", "max_steps", "dt_fraction", "precision",
+              "backend", "reduction", "max_batch", "stop", "no_shard", "no_early_exit", "quiet",
+              "vtk", "json", "cluster", "retries", "resume") + CLUSTER_TABLES
 
 
 def _floats(text: str, what: str) -> list[float]:
@@ -43,13 +58,27 @@ def _sweep(args) -> int:
                             strength=base.strength) for y in _floats(args.beam_youngs, "beam-youngs")]
     densities = _floats(args.densities, "densities") if args.densities else None
     samples = args.samples or None
-    r = sweep(samples, rates, args.protocol, beams=beams, densities=densities, out=args.out,
-              csv_path=args.csv, shard=not args.no_shard, early_exit=not args.no_early_exit,
-              snapshots=args.snapshots, max_strain=args.max_strain, max_steps=args.max_steps,
-              dt_fraction=args.dt_fraction, precision=args.precision, max_batch=args.max_batch,
-              stop=args.stop, backend=args.backend, reduction=args.reduction,
-              progress=not args.quiet)
+    try:
+        with _client(args) as client:
+            r = sweep(samples, rates, args.protocol, beams=beams, densities=densities,
+                      out=args.out, csv_path=args.csv, shard=not args.no_shard,
+                      early_exit=not args.no_early_exit, snapshots=args.snapshots,
+                      max_strain=args.max_strain, max_steps=args.max_steps,
+                      dt_fraction=args.dt_fraction, precision=args.precision,
+                      max_batch=args.max_batch, stop=args.stop, backend=args.backend,
+                      reduction=args.reduction, progress=not args.quiet, client=client,
+                      resume=args.resume, retries=args.retries)
+    except SweepIncomplete as e:
+        print(f"jaxdem: incomplete: {e}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print(f"jaxdem: interrupted; members finished so far are kept in {args.out}: run again "
+              "with --resume", file=sys.stderr)
+        return 130
     for row in r.table:
+        if str(row["stop_reason"]).startswith("failed"):
+            print(f"{row['label']} {row['protocol']} {row['strain_rate']:.3g} 1/s: {row['stop_reason']}")
+            continue
         print(f"{row['label']} {row['protocol']} {row['strain_rate']:.3g} 1/s: UTS "
               f"{row['uts'] / 1e6:.4g} MPa, modulus {row['apparent_modulus'] / 1e9:.4g} GPa, "
               f"broken {100 * row['broken_at_uts']:.3g} % at UTS / {100 * row['broken_final']:.3g} % "
@@ -60,7 +89,8 @@ def _sweep(args) -> int:
     for k, f in r.fits.items():
         print(f"Kimberley fit [{k}]: σ0 = {f.sigma0 / 1e6:.4g} ± {f.sigma0_err / 1e6:.2g} MPa, "
               f"ε̇0 = {f.rate0:.3g} ± {f.rate0_err:.2g} 1/s (rms {100 * f.rms_rel:.2g} %)")
-    print(f"{len(r.table)} runs in {r.wall_time_s:.3g} s -> {r.h5_path}, {r.csv_path}, {plot}")
+    print(f"{len(r.table)} runs in {r.wall_time_s:.3g} s -> {r.h5_path}, {r.csv_path}, {plot}"
+          + (f" ({len(r.failed)} failed: see stop_reason)" if r.failed else ""))
     if args.vtk:
         write_vtk(r.h5_path)
     if args.json:
@@ -70,6 +100,18 @@ def _sweep(args) -> int:
                        sigma0=first.sigma0 if first else None, rate0=first.rate0 if first else None,
                        uts=[row["uts"] for row in r.table]))
     return 0
+
+
+def _client(args):
+    """The Dask client that --cluster names, its options from the config's table (in-process
+    without --cluster: no client, no Dask)."""
+    if not args.cluster:
+        return contextlib.nullcontext()
+    spec = cluster.parse_spec(args.cluster)
+    options = getattr(args, spec.kind, None) if spec.kind in CLUSTER_TABLES else None
+    if options is not None and not isinstance(options, dict):
+        raise CLIError(f"config: [{spec.kind}] must be a table")
+    return cluster.connect(spec, options, retries=args.retries)
 
 
 def _records(path, run_index=None):
@@ -195,7 +237,18 @@ def register(sub, plot_sub) -> dict:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_vtk_flag(p, "OUT_runKKKK.vtkhdf per run")
     p.add_argument("--json", action="store_true", help="print a JSON object on the last line")
-    p.set_defaults(func=_sweep)
+    p.add_argument("--cluster", default=None, metavar="SPEC",
+                   help="run the batches on Dask: local[:N] (N worker processes here), "
+                        "tcp://HOST:PORT (a running scheduler), slurm or pbs (dask-jobqueue, "
+                        "options in the config's [slurm]/[pbs] table); default: in-process")
+    p.add_argument("--retries", type=int, default=defaults.SWEEP_RETRIES, metavar="N",
+                   help=f"Dask retries of a failed task (default {defaults.SWEEP_RETRIES})")
+    p.add_argument("--resume", action="store_true",
+                   help="run only the members the sweep file --out lacks (same arguments)")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="TOML file with any of these options (underscored names) and the "
+                        "[slurm]/[pbs]/[local] tables; flags override it")
+    p.set_defaults(func=_sweep, config_keys=SWEEP_KEYS, **dict.fromkeys(CLUSTER_TABLES))
 
     pr = plot_sub.add_parser("run", help="stress–strain (σ_Xmin, σ_Xmax, σ̄) and broken beams of a run")
     pr.add_argument("file", help="run file (jaxdem tensile --out) or sweep file")
