@@ -10,6 +10,9 @@ from jaxdem.dims import three, two
 
 KA, KT, KB = 0.7, 0.011, 0.02  # k_A, k_T, k_B (any consistent units)
 RNG = np.random.default_rng(0)
+energy = jax.jit(three.energy)  # compiled once: op-by-op dispatch of the law is slow
+end_loads = jax.jit(three.end_loads)
+generalised_loads = jax.jit(three.generalised_loads)
 
 
 def _unit(v):
@@ -51,8 +54,8 @@ def test_a_rigid_rotation_about_any_axis_loads_nothing(angle):
         q = _rot(RNG.normal(size=3), angle)
         R = three.quat_matrix(q)
         du = R @ d0 - d0
-        assert float(three.energy(d0, du, q, q, KA, KT, KB)) == pytest.approx(0.0, abs=1e-26)
-        loads = three.end_loads(d0, du, q, q, KA, KT, KB)
+        assert float(energy(d0, du, q, q, KA, KT, KB)) == pytest.approx(0.0, abs=1e-26)
+        loads = end_loads(d0, du, q, q, KA, KT, KB)
         np.testing.assert_allclose(loads, 0.0, atol=1e-13)
 
 
@@ -72,10 +75,10 @@ def test_the_planar_law_is_the_2d_law():
         L0 = float(np.linalg.norm(d0))
         EA, EI = KA * L0, 0.5 * KB * L0
         a = _planar(d0, du, ti, tj)
-        U3 = three.energy(*a, KA, KT, KB)
+        U3 = energy(*a, KA, KT, KB)
         U2 = two.energy(jnp.asarray(d0), jnp.asarray(du), L0, ti, tj, EA, EI)
         np.testing.assert_allclose(U3, U2, rtol=1e-12)
-        loads = three.end_loads(*a, KA, KT, KB)
+        loads = end_loads(*a, KA, KT, KB)
         Fj, Mi, Mj, _ = two.forces(jnp.asarray(d0), jnp.asarray(du), L0, ti, tj, EA, EI)
         scale = float(jnp.abs(Fj).max() + abs(Mi) + abs(Mj))
         np.testing.assert_allclose(loads[6:8], Fj, atol=1e-12 * scale)
@@ -92,20 +95,20 @@ def test_axial_twist_and_bending_stiffness_of_one_beam():
     one = three.rest_rotation(1, jnp.float64)[0]
     eps = 1e-6
     # axial: stretch δ along e0 → F_j = −k_A δ e0
-    loads = three.end_loads(d0, eps * e0, one, one, KA, KT, KB)
+    loads = end_loads(d0, eps * e0, one, one, KA, KT, KB)
     np.testing.assert_allclose(loads[6:9], -KA * eps * e0, rtol=1e-6, atol=1e-18)
     # twist: turn j by ψ about e0 → moment −k_T ψ e0 on j, +k_T ψ e0 on i
-    loads = three.end_loads(d0, jnp.zeros(3), one, _rot(e0, eps), KA, KT, KB)
+    loads = end_loads(d0, jnp.zeros(3), one, _rot(e0, eps), KA, KT, KB)
     np.testing.assert_allclose(loads[9:12], -KT * eps * e0, rtol=1e-6, atol=1e-18)
     np.testing.assert_allclose(loads[3:6], KT * eps * e0, rtol=1e-6, atol=1e-18)
     np.testing.assert_allclose(loads[0:3], 0.0, atol=1e-8 * KT * eps)  # second order in ψ
     # bending: turn j by ψ about b0 → generalised M_j = 2 k_B ψ, M_i = k_B ψ; shear on the
     # ends (M_i + M_j)/L perpendicular to e0 and b0
-    N, T, Mi, Mj = three.generalised_loads(d0, jnp.zeros(3), one, _rot(b0, eps), KA, KT, KB)
+    N, T, Mi, Mj = generalised_loads(d0, jnp.zeros(3), one, _rot(b0, eps), KA, KT, KB)
     np.testing.assert_allclose([float(N), float(T)], 0.0, atol=1e-8 * KB * eps)  # 2nd order
     np.testing.assert_allclose(Mj, [0.0, 2 * KB * eps], rtol=1e-6, atol=1e-8 * KB * eps)
     np.testing.assert_allclose(Mi, [0.0, KB * eps], rtol=1e-6, atol=1e-8 * KB * eps)
-    loads = three.end_loads(d0, jnp.zeros(3), one, _rot(b0, eps), KA, KT, KB)
+    loads = end_loads(d0, jnp.zeros(3), one, _rot(b0, eps), KA, KT, KB)
     shear = 3 * KB * eps / 2.0
     np.testing.assert_allclose(np.abs(jnp.dot(loads[6:9], a0)), shear, rtol=1e-5)
     np.testing.assert_allclose(jnp.dot(loads[6:9], e0), 0.0, atol=1e-15)
@@ -117,7 +120,7 @@ def test_loads_balance_forces_and_moments():
         d0 = jnp.asarray(RNG.normal(size=3) * 2.0)
         du = jnp.asarray(RNG.normal(size=3) * 0.05)
         qi, qj = _rot(RNG.normal(size=3), 0.1), _rot(RNG.normal(size=3), 0.1)
-        loads = three.end_loads(d0, du, qi, qj, KA, KT, KB)
+        loads = end_loads(d0, du, qi, qj, KA, KT, KB)
         Fi, Mi, Fj, Mj = loads[0:3], loads[3:6], loads[6:9], loads[9:12]
         scale = float(jnp.abs(loads).max())
         np.testing.assert_allclose(Fi + Fj, 0.0, atol=1e-13 * scale)
