@@ -6,8 +6,9 @@ precision flags. Float64 is the default everywhere; float32 runs are asked for e
 
 Layers, each importing only those before it: `units`, `defaults` · `sample` (host-side
 geometry) · `dims` (what depends on the dimension) · `engine` (state, bond pass, step,
-backends, driver, batches) · `statics` (linear solves, Δt limits) · `tensile` (the
-experiment) · `io`, `viz`, `cli`. The model is described in docs/model.md.
+backends, driver, batches) · `statics` (linear solves, Δt limits) · `io.files` (HDF5) ·
+`tensile` (the experiment) · `io.vtkhdf`, `viz` · `calibration` · `cli`
+(docs/engine.md). The model is described in docs/model.md.
 """
 
 import jax

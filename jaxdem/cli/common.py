@@ -1,5 +1,5 @@
 """What every `jaxdem` subcommand shares: one-line errors, JSON output, the sample and
-beam arguments. (calibration.cli uses these too, so they live apart from `main`.)"""
+beam arguments. (calibration.cli uses these too, so they live apart from `app`.)"""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from calibration.beamfile import load_beam
 from jaxdem import defaults
 from jaxdem.engine.backends import BACKENDS
 from jaxdem.engine.forces import REDUCTIONS
@@ -64,7 +65,6 @@ def beam_from_args(args):
     values = {f: getattr(args, f"beam_{f}", getattr(BeamParams(), f)) for f in BEAM_FIELDS}
     path = getattr(args, "beam", None)
     if path:
-        from calibration.beamfile import load_beam  # calibration sits above jaxdem
         calibrated = load_beam(path)
         argv = getattr(args, "argv", ())
         for f in BEAM_FIELDS:
