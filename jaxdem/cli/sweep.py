@@ -117,14 +117,8 @@ def _client(args):
 def _records(path, run_index=None):
     """Run records from a run file or a sweep file (all runs, or one)."""
     path = Path(path)
-    if not path.exists():
-        raise ValueError(f"{path}: no such file")
-    try:
-        with h5py.File(path, "r") as f:
-            fmt = f.attrs.get("format", b"")
-    except OSError as e:
-        raise ValueError(f"{path}: not a readable HDF5 file ({e})") from None
-    fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
+    with io.open_h5(path) as f:
+        fmt = io.attr_str(f.attrs.get("format", b""))
     if fmt == SWEEP_FORMAT:
         data = read_sweep(path)
         runs = data["runs"]

@@ -2,9 +2,9 @@
 output (imported on its own: it sits above `jaxdem.tensile`)."""
 
 from jaxdem.io.files import (HISTORY_KEYS, RUN_FORMAT, SAMPLE_FORMAT, VERSION, atomic_path, attr_str,
-                             attr_value, read_history, read_run, read_sample, read_snapshots,
+                             attr_value, open_h5, read_history, read_run, read_sample, read_snapshots,
                              sha256, write_history, write_run, write_sample, write_snapshots)
 
 __all__ = ["HISTORY_KEYS", "RUN_FORMAT", "SAMPLE_FORMAT", "VERSION", "atomic_path", "attr_str",
-           "attr_value", "read_history", "read_run", "read_sample", "read_snapshots", "sha256",
+           "attr_value", "open_h5", "read_history", "read_run", "read_sample", "read_snapshots", "sha256",
            "write_history", "write_run", "write_sample", "write_snapshots"]

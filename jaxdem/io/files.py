@@ -81,16 +81,21 @@ def attr_str(v) -> str:
     return v.decode() if isinstance(v, bytes) else str(v)
 
 
+def open_h5(path, error=ValueError) -> h5py.File:
+    """`path` opened read-only, or `error` naming the file: missing, or not HDF5."""
+    path = Path(path)
+    if not path.exists():
+        raise error(f"{path}: no such file")
+    try:
+        return h5py.File(path, "r")
+    except OSError as e:
+        raise error(f"{path}: not a readable HDF5 file ({e})") from None
+
+
 def read_sample(path) -> Sample:
     """Read and validate a sample file; any problem raises SampleError naming it."""
     path = Path(path)
-    if not path.exists():
-        raise SampleError(f"{path}: no such file")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as e:
-        raise SampleError(f"{path}: not a readable HDF5 file ({e})") from None
-    with f:
+    with open_h5(path, SampleError) as f:
         a = f.attrs
         fmt = attr_str(a.get("format", ""))
         if fmt != SAMPLE_FORMAT:

@@ -161,14 +161,8 @@ def read_runs(path) -> list[dict]:
     (one per run); the history with its in-memory names (`io.read_history`), the
     snapshots as `jaxdem.tensile.snapshots` describes them, any jaxdem version."""
     path = Path(path)
-    if not path.exists():
-        raise ValueError(f"{path}: no such file")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as e:
-        raise ValueError(f"{path}: not a readable HDF5 file ({e})") from None
-    with f:
-        fmt = _s(f.attrs.get("format", ""))
+    with io.open_h5(path) as f:
+        fmt = io.attr_str(f.attrs.get("format", ""))
         if fmt == SWEEP_FORMAT:
             groups = [f["runs"][k] for k in sorted(f.get("runs", {}))]
         elif fmt == io.RUN_FORMAT:
