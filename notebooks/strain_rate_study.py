@@ -117,7 +117,7 @@ plot_run.save(plot_run.stress_strain(runs), OUT / "fig7c_vh.png")
 plot_run.save(plot_run.uts_rate(vh.table, vh.fits), OUT / "fig8_vh_kimberley.png")
 plot_run.save(plot_run.broken_strain(runs), OUT / "fig9a_broken.png")
 plot_run.save(plot_run.broken_rate(vh.table), OUT / "fig9b_broken_rate.png")
-plt = plot_run._plt()
+plt = plot_run.pyplot()
 for k in (0, len(runs) - 2):  # "low" and "high" rate, as Fig. 10
     snaps = runs[k]["snapshots"]
     fig, axes = plt.subplots(1, len(snaps), figsize=(3.6 * len(snaps), 3.6), squeeze=False)

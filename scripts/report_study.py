@@ -68,7 +68,7 @@ def main(argv=None) -> int:
         plot_run.save(plot_run.uts_rate(rows, {"vh": rep["vh_fit"]}), figs / "repro_fig8_uts_rate.png")
         from jaxdem.io import read_sample
         sample = read_sample(d / "porous_0.h5")
-        plt = plot_run._plt()
+        plt = plot_run.pyplot()
         for k in (0, 2):  # 1e5 and 1e7, as Fig. 10
             snaps = [s for s in runs[k]["snapshots"] if "virial_xx" in s]
             snaps = [snaps[i] for i in sorted({0, len(snaps) // 3, 2 * len(snaps) // 3, len(snaps) - 1})]

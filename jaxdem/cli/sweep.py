@@ -151,7 +151,7 @@ def _rows(runs):
 
 def _plot_run(args) -> int:
     runs, _ = _records(args.file, args.run)
-    plt = plot_run._plt()
+    plt = plot_run.pyplot()
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
     plot_run.stress_strain(runs, a)
     plot_run.broken_strain(runs, b)
@@ -187,7 +187,7 @@ def _plot_sweep(args) -> int:
             raise ValueError("the run has no snapshot with a virial field")
         n = len(snaps) if args.snapshot is None else 1
         picks = snaps if args.snapshot is None else [snaps[args.snapshot]]
-        plt = plot_run._plt()
+        plt = plot_run.pyplot()
         fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.2), squeeze=False)
         vmax = max(float(np.nanpercentile(np.abs(s["virial_xx"]), 98)) for s in picks)
         for s, ax in zip(picks, axes[0]):

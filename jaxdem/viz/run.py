@@ -22,7 +22,8 @@ from jaxdem.tensile.kimberley import kimberley, normalised_rate
 MPA = 1e6
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot, on the Agg backend unless one was chosen (files, no display)."""
     import matplotlib
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
@@ -31,12 +32,12 @@ def _plt():
 
 def _ax(ax, size=(6, 4.5)):
     if ax is None:
-        _, ax = _plt().subplots(figsize=size)
+        _, ax = pyplot().subplots(figsize=size)
     return ax
 
 
 def _colors(n):
-    plt = _plt()
+    plt = pyplot()
     return plt.cm.viridis(np.linspace(0.0, 0.9, max(n, 1)))
 
 
@@ -150,7 +151,7 @@ def field(sample, snapshot: dict, ax=None, vmax: float | None = None, magnify: f
     snapshot: {"displacement" (N, 2) m, "bond_alive" (M,), "virial_xx" (N,) Pa, "time"};
     magnify: displacement magnification (0: reference positions)."""
     from matplotlib.collections import EllipseCollection, LineCollection
-    plt = _plt()
+    plt = pyplot()
     if ax is None:
         _, ax = plt.subplots(figsize=(6.5, 6.5 * sample.length[1] / sample.length[0]))
     x = (sample.position + magnify * np.asarray(snapshot["displacement"])) / units
@@ -182,4 +183,4 @@ def save(ax_or_fig, path) -> None:
     fig = ax_or_fig.get_figure() if hasattr(ax_or_fig, "get_figure") else ax_or_fig
     fig.tight_layout()
     fig.savefig(path, dpi=150)
-    _plt().close(fig)
+    pyplot().close(fig)
