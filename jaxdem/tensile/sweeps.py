@@ -3,7 +3,7 @@
 The members (every sample × beam × density × rate) are prepared on the host, grouped
 into batches that can share one compiled step — close step limits (within `group_ratio`),
 similar sizes (padding ≤ 25 %), at most `max_batch` — and each batch runs vmapped and
-sharded over the devices (`jaxdem.batch`). Per run the scalars of `tensile_test`, the
+sharded over the devices (`jaxdem.tensile.batch`). Per run the scalars of `tensile_test`, the
 equilibrium diagnostics, the breakage at the UTS and at vanishing stress, and the
 fragments of the final bond graph are collected; per series (one sample, beam set and
 density over rates) Kimberley's law is fitted, and once over all runs with the §7.1
@@ -128,13 +128,14 @@ def sweep(samples=None, rates=DEFAULT_RATES, protocol: str = "heterogeneous", *,
     backend / reduction: as for tensile_test; options: max_strain, max_steps, max_time,
     dt_fraction, ramp_time, axis (as for tensile_test); record_every / records: steps
     per history record and records per chunk (a chunk is where stops are checked and
-    snapshots taken; default tensile_test's ≈ 2000 records, 100 per chunk).
+    snapshots taken; default tensile_test's ≈ 2000 records, defaults.RECORDS_PER_CHUNK
+    per chunk).
     client: run the batches as tasks on a Dask cluster: a `distributed.Client`, a cluster
     object, or a spec "local[:N]" | "tcp://HOST:PORT" | "slurm" | "pbs"
     (`jaxdem.tensile.cluster`; the extra `cluster`); retries: Dask's retries per task;
     resume: run only the members the sweep file `out` lacks. With `out`, a client or
     resume the sweep file is written member by member and survives failures
-    (`jaxdem.tensile.sweepfile`; the result then also has `failed`, `tasks`, `resumed`).
+    (`jaxdem.tensile.sweepfile`; the result's `failed` then maps run → reason).
     """
     kw = dict(beams=beams, densities=densities, labels=labels, out=out, csv_path=csv_path,
               group_ratio=group_ratio, max_batch=max_batch, shard=shard, early_exit=early_exit,
