@@ -79,21 +79,20 @@ def make_boundary(sample: Sample, units: Units, *, axis="x", v_max: float = 0.0,
     n = sample.n_particles if n_particles is None else int(n_particles)
     pad = lambda m: jnp.asarray(np.concatenate([m, np.zeros(n - m.size, bool)]))  # noqa: E731
     L = units.length
-    ext = sample.extent() / L
-    other = [k for k in range(sample.dim) if k != a]
-    section = float(np.prod(ext[other])) * (sample.thickness / L if sample.dim == 2 else 1.0)
-    probe = records.Probe(low=pad(low), high=pad(high), section=section, length=float(ext[a]))
+    probe = records.Probe(low=pad(low), high=pad(high), section=section_area(sample, a, L),
+                          length=float(sample.extent()[a] / L))
     return Boundary(fixed=pad(low | high), moving=pad(high), axis=a,
                     drive=Drive(v_max=v_max, ramp_time=ramp_time), probe=probe,
                     program=ramp_program, record=records.record)
 
 
-def section_area(sample: Sample, axis) -> float:
-    """S0: t · (the other extent) in 2D, the product of the other two extents in 3D [m²]."""
+def section_area(sample: Sample, axis, unit: float = 1.0) -> float:
+    """S0: t · (the other extent) in 2D, the product of the other two extents in 3D, with
+    lengths in `unit` [m² for unit = 1 m]."""
     a = check_axis(sample, axis)
-    ext = sample.extent()
+    ext = sample.extent() / unit
     other = float(np.prod([ext[k] for k in range(sample.dim) if k != a]))
-    return other * sample.thickness if sample.dim == 2 else other
+    return other * (sample.thickness / unit) if sample.dim == 2 else other
 
 
 def linear_field(x0: np.ndarray, v_max: float, axis: int = 0) -> np.ndarray:
