@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from calibration import sparse
-from jaxdem import dims
+from jaxdem import defaults, dims
 from jaxdem.engine.beam import equivalent_stress, section
 from jaxdem.engine.state import BeamParams
 from jaxdem.sample.base import Sample, faces
@@ -50,7 +50,7 @@ class StaticModel:
     conditions (docs/model.md §5). Host precomputation happens once here; `response` is pure JAX.
     """
 
-    def __init__(self, sample: Sample, axis: int = 0):
+    def __init__(self, sample: Sample, axis: int = 0, poisson: float = defaults.BEAM_POISSON):
         self.sample = sample
         d = dims.of(sample.dim)
         k = d.DOFS
@@ -60,7 +60,8 @@ class StaticModel:
         L0 = np.linalg.norm(d0, axis=1)
         d0j, L0j = jnp.asarray(d0), jnp.asarray(L0)
         self._ka = np.asarray(statics.local_stiffness(d0j, L0j, 1.0, 0.0))  # (M, 2k, 2k)
-        self._kb = np.asarray(statics.local_stiffness(d0j, L0j, 0.0, 1.0))
+        # the bending part also carries the torsion stiffness G_B J_t = E_B I/(1 + ν_B) (3D)
+        self._kb = np.asarray(statics.local_stiffness(d0j, L0j, 0.0, 1.0, 1.0 / (1.0 + poisson)))
         self._e0 = d0 / L0[:, None]
         dofs = statics.element_dofs(sample)
         self._dofs, self._k, self._dim, self.axis = dofs, k, d.DIM, axis

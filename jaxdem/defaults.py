@@ -25,7 +25,8 @@ REDUCTION = "table"  # how the JAX step sums bond loads onto the DEs
 TARGET_RECORDS = 2000  # default history length up to the strain limit
 RECORDS_PER_CHUNK = 64  # host checks (stop rules, finiteness, progress) every 64 records
 MODULUS_WINDOW = 2e-4  # strain window of the apparent modulus fit
-LOADING_AXIS = "x"  # tensile tests pull along x unless told otherwise
+LOADING_AXIS = "x"  # 2D tensile tests pull along x unless told otherwise
+LOADING_AXES = {2: "x", 3: "z"}  # the default loading axis per dimension (3D: along z, §8)
 
 SWEEP_RETRIES = 2  # Dask retries of a sweep task that raised (docs/cluster.md)
 ALLOWED_FAILURES = 3  # worker deaths a sweep task survives (Dask's own default)

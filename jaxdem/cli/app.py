@@ -29,7 +29,7 @@ from jaxdem.version import __version__
 def _static(args) -> int:
     sample = load_sample(args.sample)
     beam = beam_from_args(args)
-    r = statics.moduli(sample, beam.young, beam.radius_ratio)
+    r = statics.moduli(sample, beam.young, beam.radius_ratio, axis=args.axis, poisson=beam.poisson)
     out = dict(young=r.young, poisson=r.poisson, n_particles=sample.n_particles,
                n_bonds=sample.n_bonds)
     print(f"E = {r.young / 1e9:.4g} GPa, ν = {r.poisson:.4g} "
@@ -102,8 +102,8 @@ def _add_tensile(sub):
     p.add_argument("--dt-fraction", type=float, default=defaults.DT_FRACTION, metavar="C",
                    help="Δt as a fraction of Δt_c (default 0.15; must stay below the stability limit)")
     p.add_argument("--precision", choices=("float64", "float32"), default="float64")
-    p.add_argument("--axis", choices=("x", "y"), default=defaults.LOADING_AXIS,
-                   help=f"loading axis (default {defaults.LOADING_AXIS})")
+    p.add_argument("--axis", choices=("x", "y", "z"), default=None,
+                   help="loading axis (default x in 2D, z in 3D)")
     add_engine_args(p)
     p.add_argument("--record-every", type=int, default=None, metavar="K",
                    help="steps per history record (default: about 2000 records)")
@@ -124,7 +124,9 @@ def _add_tensile(sub):
 def _add_static(sub):
     p = sub.add_parser("static", help="static linear tensile solve: macroscopic E and ν")
     p.add_argument("sample", nargs="?", help="sample file (default: the embedded dense sample)")
-    add_beam_args(p, strength=False, poisson=False)
+    add_beam_args(p, strength=False)
+    p.add_argument("--axis", choices=("x", "y", "z"), default=None,
+                   help="loading axis (default x in 2D, z in 3D)")
     p.add_argument("--json", action="store_true", help="print a JSON object on the last line")
     p.set_defaults(func=_static)
     return p

@@ -1,8 +1,6 @@
 """The dimension seam: everything that knows whether a sample is 2D or 3D.
 
-Each dimension is a module with the same functions (`jaxdem.dims.two` for 2D; the 3D law,
-`jaxdem.dims.three`, is written and tested but not registered until the engine learns
-it): the
+Each dimension is a module with the same functions (`jaxdem.dims.two`, `jaxdem.dims.three`): the
 rotation's representation and its drift, the bond law (loads, energy, the moments the
 failure criterion reads), the DOF layout of the static solver, the mass of each DOF.
 Engine, statics, protocols and analysis call through `of(dim)` and never test the
@@ -13,9 +11,9 @@ from __future__ import annotations
 
 from types import ModuleType
 
-from jaxdem.dims import two
+from jaxdem.dims import three, two
 
-DIMS: dict[int, ModuleType] = {2: two}
+DIMS: dict[int, ModuleType] = {2: two, 3: three}
 
 
 def of(dim: int) -> ModuleType:

@@ -1,7 +1,5 @@
-"""The 3D beam law (docs/model.md §3, "3D"): quaternion orientations, the corotated bond
-frame, log-map end rotations, torsion. Not yet registered in `jaxdem.dims.DIMS`: the
-engine, the static solver and the compiled kernel learn the third dimension in the 3D
-work; this module is its law, tested on its own (tests/dims/test_three.py).
+"""The 3D dimension (docs/model.md §3, "3D"): spheres with 6 DOFs, quaternion
+orientations, the corotated bond frame, log-map end rotations, torsion.
 
 Orientations are unit quaternions q = (w, x, y, z), body to world, identity in the
 reference configuration (stored relative to the reference, the rotational analogue of
@@ -25,12 +23,23 @@ M_k,c = k_B (2θ_kc + θ_lc).
 Round-off: the extension is cancellation-free, (2 d0·du + du·du)/(L + L0), as in 2D; the
 exponential and logarithm maps switch to their series near zero angle with the
 double-`where` trick, so gradients stay finite at the reference configuration.
+
+Two forms of the same law: the one-bond functions (`kinematics`, `energy`, `end_loads`:
+3×3 matrices, the readable oracle the tests check against) and the engine's hot path
+(`bond_law`, `bond_energy_law`: struct-of-arrays (M,) columns, every frame written as its
+difference from the reference — R_k = I + S_k, C = C0 + δC, Cᵀ F_k = I + X_k — so the small
+rotations and strains of an intact bond never cancel against 1; float32 keeps them).
+The hot path's loads are the autodiff gradient (`jax.vjp`) of its energy: exact by
+construction.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 DIM = 3
 ROTATION_DOFS = 3
@@ -162,5 +171,189 @@ def end_loads(d0, du, q_i, q_j, k_axial, k_twist, k_bend):
     return -jax.grad(_energy_of_perturbation)(x, d0, du, q_i, q_j, (k_axial, k_twist, k_bend))
 
 
-bond_end_loads = jax.vmap(end_loads, in_axes=(0, 0, 0, 0, 0, 0, 0))
-bond_energy = jax.vmap(energy, in_axes=(0, 0, 0, 0, 0, 0, 0))
+
+# --- the engine's hot path: struct-of-arrays columns -----------------------------------
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def _scale(s, a):
+    return (s * a[0], s * a[1], s * a[2])
+
+
+def _rot_delta(q, c):
+    """S c with R(q) = I + S: S c = 2w (v × c) + 2(v (v·c) − |v|² c), q = (w, v); small
+    for a small rotation (no 1 − 2(y² + z²) cancellation)."""
+    w, v = q[0], q[1:]
+    vc, vv = _dot(v, c), _dot(v, v)
+    x = _cross(v, c)
+    return tuple(2.0 * (w * x[k] + v[k] * vc - vv * c[k]) for k in range(3))
+
+
+def _log_of_identity_plus(X):
+    """The rotation vector of I + X (X as rows of columns), as `rotation_log`."""
+    vee = (0.5 * (X[2][1] - X[1][2]), 0.5 * (X[0][2] - X[2][0]), 0.5 * (X[1][0] - X[0][1]))
+    s2 = _dot(vee, vee)
+    c = 1.0 + 0.5 * (X[0][0] + X[1][1] + X[2][2])
+    small = (s2 < _SMALL) & (c > 0.0)
+    s = jnp.sqrt(jnp.where(small, 1.0, jnp.maximum(s2, 1e-300)))
+    ratio = jnp.where(small, 1.0 + s2 / 6.0, jnp.arctan2(s, c) / s)
+    return _scale(ratio, vee)
+
+
+def _soa_kinematics(C0, L0, du, q_i, q_j):
+    """(L − L0, θ_i, θ_j) of every bond from columns: C0 = (e0, a0, b0) 3-tuples of (M,),
+    du a 3-tuple, q_i, q_j 4-tuples."""
+    e0, a0, b0 = C0
+    d = _add(_scale(L0, e0), du)
+    L = jnp.sqrt(_dot(d, d))
+    ext = (2.0 * L0 * _dot(e0, du) + _dot(du, du)) / (L + L0)
+    inv_L = 1.0 / L
+    de = _add(_scale(inv_L, du), _scale(-ext * inv_L, e0))  # e − e0
+    S = [[_rot_delta(q, c) for c in C0] for q in (q_i, q_j)]  # S_k C0 columns
+    dabar = _scale(0.5, _add(S[0][1], S[1][1]))  # ā − a0
+    s = _dot(a0, de) + _dot(dabar, e0) + _dot(dabar, de)  # ā·e (a0·e0 = 0)
+    e = _add(e0, de)
+    dap = _add(dabar, _scale(-s, e))  # a' − a0, a' = ā − (ā·e) e
+    h = 2.0 * _dot(a0, dap) + _dot(dap, dap)  # |a'|² − 1
+    r = jnp.sqrt(1.0 + h)
+    da = _add(_scale(1.0 / r, dap), _scale(-h / (r * (1.0 + r)), a0))  # a − a0
+    db = _add(_add(_cross(de, a0), _cross(e0, da)), _cross(de, da))  # b − b0
+    dC = (de, da, db)
+    thetas = []
+    for Sk in S:
+        F = [_add(C0[c], Sk[c]) for c in range(3)]
+        X = [[_dot(C0[r_], Sk[c]) + _dot(dC[r_], F[c]) for c in range(3)] for r_ in range(3)]
+        thetas.append(_log_of_identity_plus(X))
+    return ext, thetas[0], thetas[1]
+
+
+def _soa_energy(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend):
+    """(U, (N, T, M_i2, M_i3, M_j2, M_j3)) of every bond."""
+    ext, ti, tj = _soa_kinematics(C0, L0, du, q_i, q_j)
+    twist = tj[0] - ti[0]
+    U = (0.5 * k_axial * ext**2 + 0.5 * k_twist * twist**2
+         + k_bend * (ti[1]**2 + ti[1] * tj[1] + tj[1]**2 + ti[2]**2 + ti[2] * tj[2] + tj[2]**2))
+    gen = (k_axial * ext, k_twist * twist, k_bend * (2.0 * ti[1] + tj[1]),
+           k_bend * (2.0 * ti[2] + tj[2]), k_bend * (ti[1] + 2.0 * tj[1]),
+           k_bend * (ti[2] + 2.0 * tj[2]))
+    return U, gen
+
+
+def _moment(q, g):
+    """∂U/∂φ for q → exp(φ) ⊗ q from the quaternion gradient g: ½(w g_v − g_w v + v × g_v)."""
+    w, v, gw, gv = q[0], q[1:], g[0], g[1:]
+    x = _cross(v, gv)
+    return tuple(0.5 * (w * gv[k] - gw * v[k] + x[k]) for k in range(3))
+
+
+def bond_law(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend):
+    """Loads of every bond, columns: (force on j (3), moment on DE i (3), moment on DE j
+    (3), N, largest bending moment magnitude, T). Force on i: minus force on j."""
+    def U(du, q_i, q_j):
+        return _soa_energy(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend)
+
+    energy_, vjp, gen = jax.vjp(U, du, q_i, q_j, has_aux=True)
+    g_du, g_qi, g_qj = vjp(jnp.ones_like(energy_))
+    N, T, mi2, mi3, mj2, mj3 = gen
+    bending = jnp.sqrt(jnp.maximum(mi2 * mi2 + mi3 * mi3, mj2 * mj2 + mj3 * mj3))
+    neg = lambda a: tuple(-x for x in a)  # noqa: E731
+    return (neg(g_du), neg(_moment(q_i, g_qi)), neg(_moment(q_j, g_qj)), N, bending, T)
+
+
+def bond_energy_law(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend):
+    """U of every bond, columns."""
+    return _soa_energy(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend)[0]
+
+
+# --- the dimension interface (every jaxdem.dims module provides these) ---------------
+
+class Loads(NamedTuple):
+    """Per-bond loads as (M,) columns (see `jaxdem.dims.two.Loads`); torsion: T."""
+
+    force_j: tuple
+    moment_i: tuple
+    moment_j: tuple
+    axial: jax.Array
+    bending: jax.Array
+    torsion: jax.Array
+
+
+def bond_frames(d0: np.ndarray) -> np.ndarray:
+    """(M, 3, 3) reference frames C0 = [e0, a0, b0] (columns) of chords d0 (M, 3), on the
+    host in float64: the rule of `reference_frame`."""
+    d0 = np.asarray(d0, np.float64)
+    e0 = d0 / np.linalg.norm(d0, axis=1, keepdims=True)
+    g = np.eye(3)[np.argmin(np.abs(e0), axis=1)]  # argmin: first on ties
+    a0 = g - np.sum(g * e0, axis=1, keepdims=True) * e0
+    a0 /= np.linalg.norm(a0, axis=1, keepdims=True)
+    return np.stack([e0, a0, np.cross(e0, a0)], axis=2)
+
+
+def _columns(a):
+    return tuple(a[:, k] for k in range(a.shape[1]))
+
+
+def stiffness_of(coef) -> tuple:
+    """The per-bond stiffnesses the law takes: (k_A, k_T, k_B)."""
+    return coef.k_axial, coef.k_twist, coef.k_bend
+
+
+def law_args(u, rot, geo, k) -> tuple:
+    """The bond law's inputs, struct-of-arrays (M,) columns; k = `stiffness_of(coef)`."""
+    du = u[geo.j] - u[geo.i]
+    C0 = tuple(_columns(geo.frame[:, :, c]) for c in range(3))
+    return (C0, geo.L0, _columns(du), _columns(rot[geo.i]), _columns(rot[geo.j]), *k)
+
+
+def law(args):
+    return bond_law(*args)
+
+
+def no_law(args):
+    z = jnp.zeros_like(args[1])
+    return ((z, z, z), (z, z, z), (z, z, z), z, z, z)
+
+
+def loads(raw) -> Loads:
+    fj, mi, mj, N, bending, T = raw
+    return Loads(force_j=fj, moment_i=mi, moment_j=mj, axial=N, bending=bending, torsion=T)
+
+
+def bond_energy(args):
+    return bond_energy_law(*args)
+
+
+def element_loads(q, d0, L0, EA, EI, GJ):
+    """Generalised loads on [u_i, φ_i, u_j, φ_j] (12,) of one beam at small end DOFs q
+    (the static solver's element: its Jacobian at q = 0 is minus the element stiffness);
+    rotations by the exponential map from the reference."""
+    one = jnp.zeros(4, q.dtype).at[0].set(1.0)
+    return end_loads(d0, q[6:9] - q[0:3], quat_mul(quat_exp(q[3:6]), one),
+                     quat_mul(quat_exp(q[9:12]), one), EA / L0, GJ / L0, 2.0 * EI / L0)
+
+
+def dof_scales(length: float):
+    """(load scale, DOF scale) per element DOF for E = 1 and lengths in `length`."""
+    L = length
+    return np.array([L**2] * 3 + [L**3] * 3 + [L**2] * 3 + [L**3] * 3), np.array(([L] * 3 + [1.0] * 3) * 2)
+
+
+def dof_mass(mass, inertia):
+    """Mass of every DOF in the static solver's order (6p + c)."""
+    return np.stack([mass] * 3 + [inertia] * 3, axis=1).ravel()
+
+
+def rigid_dofs(axis: int) -> tuple:
+    """Per-DE DOFs of the rigid modes that prescribing the `axis` translation of the two
+    faces leaves free: the two transverse translations and the rotation about `axis`."""
+    return tuple(a for a in range(DIM) if a != axis) + (DIM + axis,)

@@ -18,8 +18,9 @@ rotation signal of small displacements. β uses `atan2`, an octant-reduced polyn
 `bond_law` is the hot path: elementwise on struct-of-arrays inputs (any shape), no dot
 products, so XLA fuses it into a few loops; `forces`/`energy` are the one-bond API
 (tests, the statics Jacobian). The engine calls the module-level interface at the end
-(`law_args`, `law`, `no_law`, `loads`, `bond_energy`, `rest_rotation`, `drift_rotation`, `kick_spin`,
-`DOFS`, `dof_mass`), which every dimension provides.
+(`stiffness_of`, `law_args`, `law`, `no_law`, `loads`, `bond_energy`, `bond_frames`,
+`rest_rotation`, `drift_rotation`, `kick_spin`, `element_loads`, `DOFS`, `dof_scales`,
+`dof_mass`, `rigid_dofs`), which every dimension provides.
 """
 
 from __future__ import annotations
@@ -165,8 +166,14 @@ def chord_change(u, i, j):
     return jnp.real(du), jnp.imag(du)
 
 
-def law_args(u, rot, geo, k_axial, k_bend) -> tuple:
-    """The bond law's inputs, struct-of-arrays (M,) columns."""
+def stiffness_of(coef) -> tuple:
+    """The per-bond stiffnesses the law takes: (k_A, k_B) (no torsion in 2D)."""
+    return coef.k_axial, coef.k_bend
+
+
+def law_args(u, rot, geo, k) -> tuple:
+    """The bond law's inputs, struct-of-arrays (M,) columns; k = `stiffness_of(coef)`."""
+    k_axial, k_bend = k
     dux, duy = chord_change(u, geo.i, geo.j)
     return (geo.d0[:, 0], geo.d0[:, 1], geo.L0, dux, duy, rot[geo.i], rot[geo.j], k_axial, k_bend)
 
@@ -195,9 +202,17 @@ def bond_energy(args):
     return bond_energy_law(*args)
 
 
-def end_loads(q, d0, L0, EA, EI):
+def bond_frames(d0):
+    """Reference bond frames: none in 2D (the chord angle is measured from d0)."""
+    del d0
+    return None
+
+
+def element_loads(q, d0, L0, EA, EI, GJ):
     """Generalised loads on [u_ix, u_iy, θ_i, u_jx, u_jy, θ_j] of one beam (the static
-    solver's element: its Jacobian at q = 0 is minus the element stiffness)."""
+    solver's element: its Jacobian at q = 0 is minus the element stiffness). GJ: no
+    torsion in 2D."""
+    del GJ
     Fj, Mi, Mj, _ = forces(d0, q[3:5] - q[0:2], L0, q[2], q[5], EA, EI)
     return jnp.concatenate([-Fj, -Mi[None], Fj, -Mj[None]])
 
@@ -212,3 +227,9 @@ def dof_scales(length: float):
 def dof_mass(mass, inertia):
     """Mass of every DOF in the static solver's order (3p + c)."""
     return np.stack([mass, mass, inertia], axis=1).ravel()
+
+
+def rigid_dofs(axis: int) -> tuple:
+    """Per-DE DOFs of the rigid modes that prescribing the `axis` translation of the two
+    faces leaves free: the other translation (the rotation moves the faces)."""
+    return (1 - axis,)

@@ -26,7 +26,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from tqdm.auto import tqdm
 
 from jaxdem.engine import driver
-from jaxdem.engine.state import Geometry
+from jaxdem.engine.state import Geometry, inert_bonds
 
 
 @dataclasses.dataclass
@@ -47,10 +47,11 @@ class BatchStats:
         return 1.0 - self.member_steps / max(self.lane_steps, 1)
 
 
-def pad_geometry(geo: Geometry, n: int, m: int, k: int) -> Geometry:
-    """Pad a geometry to n DEs, m bonds, k table slots (inert padding, see module doc)."""
+def pad_geometry(geo: Geometry, n: int, m: int, k: int, scaled: bool = False) -> Geometry:
+    """Pad a geometry to n DEs, m bonds, k table slots (inert padding, see module doc);
+    scaled: carry a per-bond strength scale (ones where `geo` has none)."""
     n0, m0 = geo.n_particles, geo.n_bonds
-    dn, dm = n - n0, m - m0
+    dn = n - n0
     r = geo.mean_radius
 
     def pad(a, count, value):
@@ -59,9 +60,6 @@ def pad_geometry(geo: Geometry, n: int, m: int, k: int) -> Geometry:
         fill = jnp.full((count,) + a.shape[1:], value, a.dtype)
         return jnp.concatenate([a, fill])
 
-    d0 = pad(geo.d0, dm, 0.0)
-    if dm:
-        d0 = d0.at[m0:, 0].set(2.0 * r)
     table = geo.table
     # the table indexes the concatenated (i-ends, j-ends) list padded at 2M: re-index it
     table = jnp.where(table >= m0, table - m0 + m, table)
@@ -72,9 +70,8 @@ def pad_geometry(geo: Geometry, n: int, m: int, k: int) -> Geometry:
     x0 = pad(geo.x0, dn, 0.0)
     if dn:
         x0 = x0.at[n0:, 0].set(far)
-    return dataclasses.replace(geo, x0=x0, radius=pad(geo.radius, dn, r), i=pad(geo.i, dm, 0),
-                               j=pad(geo.j, dm, 0), d0=d0, L0=pad(geo.L0, dm, 2.0 * r),
-                               table=table)
+    return dataclasses.replace(geo, x0=x0, radius=pad(geo.radius, dn, r), table=table,
+                               **inert_bonds(geo, m - m0, scaled))
 
 
 def _batched_chunk(state, geo, params, boundary, n_bonds0, cfg):

@@ -1,6 +1,7 @@
 """The beam section, the per-run coefficients in internal units, and the failure criterion.
 
-Dimension-free: R_B = λ r̄, A = πR_B², I = πR_B⁴/4, J_t = πR_B⁴/2 (docs/model.md §3);
+Dimension-free: R_B = λ r̄, A = πR_B², I = πR_B⁴/4, J_t = πR_B⁴/2 = 2I, G_B = E_B/(2(1 + ν_B))
+(docs/model.md §3);
 masses m = ρ_DE (4/3)π r³ and inertias J = 0.4 m r²; the Rankine equivalent stress
 σ_eq = ½(σ_N + sqrt(σ_N² + 4τ²)), σ_N = N/A + M R_B/I, τ = |T| R_B/J_t. Every caller
 (engine, statics, calibration, analysis) uses these; the compiled kernel implements the
@@ -53,6 +54,7 @@ class Coef:
     dt: jax.Array
     k_axial: jax.Array  # (M,) E A / L0 per bond (hoisted out of the step)
     k_bend: jax.Array  # (M,) 2 E I / L0 per bond
+    k_twist: jax.Array  # (M,) G J_t / L0 = E I / ((1 + ν) L0) per bond (3D: torsion)
 
 
 def masses(radius, rho):
@@ -68,4 +70,5 @@ def coefficients(params: Params, geo: Geometry, units: Units, dtype) -> Coef:
     rb, A, I = section(c(params.beam.radius_ratio), geo.mean_radius)
     return Coef(inv_m=1.0 / m, inv_J=1.0 / J, mass=m, inertia=J, EA=E * A, EI=E * I,
                 A=A, I=I, rb=rb, strength=c(params.beam.strength) / units.pressure,
-                dt=c(params.dt) / units.time, k_axial=E * A / geo.L0, k_bend=2.0 * E * I / geo.L0)
+                dt=c(params.dt) / units.time, k_axial=E * A / geo.L0, k_bend=2.0 * E * I / geo.L0,
+                k_twist=E * I / ((1.0 + c(params.beam.poisson)) * geo.L0))

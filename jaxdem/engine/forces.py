@@ -31,7 +31,7 @@ def bond_loads(u, rot, intact, geo: Geometry, coef, breaking: bool):
     """Masked per-bond loads (the dimension's `Loads`, every column zero on a broken
     bond) and the new intact mask."""
     d = dims.of(geo.dim)
-    args = d.law_args(u, rot, geo, coef.k_axial, coef.k_bend)
+    args = d.law_args(u, rot, geo, d.stiffness_of(coef))
     # The law sits in a `lax.cond` because a conditional is a fusion boundary: without it
     # XLA CPU fuses the whole law into every consumer (each table gather / scatter),
     # recomputing it per bond end and component — with breaking off (no σ_eq consumer to
@@ -42,7 +42,8 @@ def bond_loads(u, rot, intact, geo: Geometry, coef, breaking: bool):
     if breaking:
         sigma = equivalent_stress(loads.axial, loads.bending, coef.A, coef.I, coef.rb,
                                   loads.torsion, None if loads.torsion is None else 2.0 * coef.I)
-        intact = intact & (sigma <= coef.strength)
+        strength = coef.strength if geo.strength_scale is None else coef.strength * geo.strength_scale
+        intact = intact & (sigma <= strength)
     zero = jnp.zeros((), u.dtype)
     mask = lambda cols: tuple(jnp.where(intact, x, zero) for x in cols)  # noqa: E731
     return loads._replace(force_j=mask(loads.force_j), moment_i=mask(loads.moment_i),
@@ -96,5 +97,5 @@ def particle_forces(u, rot, intact, geo: Geometry, coef, breaking: bool,
 def strain_energy(u, rot, intact, geo: Geometry, coef):
     """Σ U over intact bonds (internal units)."""
     d = dims.of(geo.dim)
-    U = d.bond_energy(d.law_args(u, rot, geo, coef.k_axial, coef.k_bend))
+    U = d.bond_energy(d.law_args(u, rot, geo, d.stiffness_of(coef)))
     return jnp.sum(jnp.where(intact, U, 0.0))

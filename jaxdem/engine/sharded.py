@@ -28,10 +28,10 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from jaxdem.engine import driver
-from jaxdem.engine.state import Geometry, State, bond_table
+from jaxdem.engine.state import Geometry, State, bond_table, inert_bonds
 
 AXIS = "bonds"
-_BOND_FIELDS = ("i", "j", "d0", "L0", "table")
+_BOND_FIELDS = ("i", "j", "d0", "L0", "table", "frame", "strength_scale")
 
 
 def mesh(devices=None) -> Mesh:
@@ -45,13 +45,8 @@ def shard_geometry(geo: Geometry, n_shards: int) -> Geometry:
     m, n = geo.n_bonds, geo.n_particles
     per = -(-m // n_shards)
     pad = per * n_shards - m
-    i = np.concatenate([np.asarray(geo.i), np.zeros(pad, np.int32)])
-    j = np.concatenate([np.asarray(geo.j), np.zeros(pad, np.int32)])
-    r = float(geo.mean_radius)
-    inert = np.zeros((pad, geo.dim))
-    inert[:, 0] = 2.0 * r
-    d0 = np.concatenate([np.asarray(geo.d0), inert])
-    L0 = np.concatenate([np.asarray(geo.L0), np.full(pad, 2.0 * r)])
+    bonds = inert_bonds(geo, pad)
+    i, j = np.asarray(bonds["i"]), np.asarray(bonds["j"])
     tables = []
     for s in range(n_shards):
         sl = slice(s * per, (s + 1) * per)
@@ -62,9 +57,7 @@ def shard_geometry(geo: Geometry, n_shards: int) -> Geometry:
     k = max(t.shape[1] for t in tables)
     table = np.stack([np.pad(t, ((0, 0), (0, k - t.shape[1])), constant_values=2 * per)
                       for t in tables])
-    dt = geo.d0.dtype
-    return dataclasses.replace(geo, i=jnp.asarray(i), j=jnp.asarray(j), d0=jnp.asarray(d0, dt),
-                               L0=jnp.asarray(L0, dt), table=jnp.asarray(table))
+    return dataclasses.replace(geo, table=jnp.asarray(table), **bonds)
 
 
 def shard_state(state: State, n_bonds_padded: int) -> State:
@@ -77,7 +70,8 @@ def _specs(tree, sharded_fields):
     """PartitionSpec pytree: P(AXIS) for the named dataclass fields, P() elsewhere."""
     return dataclasses.replace(tree, **{f.name: (P(AXIS) if f.name in sharded_fields else P())
                                         for f in dataclasses.fields(tree)
-                                        if not f.metadata.get("static")})
+                                        if not f.metadata.get("static")
+                                        and getattr(tree, f.name) is not None})
 
 
 def _replicated(tree):

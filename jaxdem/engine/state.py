@@ -61,7 +61,10 @@ class Geometry:
     Particles: x0 (N, dim), radius (N,). Bonds: i, j (M,), d0 = x0_j − x0_i (M, dim),
     L0 (M,). table (N, K): for each DE the bond ends that act on it, as indices into the
     concatenated (i-ends, j-ends) list, padded with 2M (a zero row). Scalars:
-    mean_radius (r̄), volume_ratio (V / V_DE_tot, for the virial volumes).
+    mean_radius (r̄), volume_ratio (V / V_DE_tot, for the virial volumes). frame: the
+    reference bond frames C0 (M, 3, 3) in 3D (the dimension's `bond_frames`), None in 2D.
+    strength_scale: per-bond strength factor s_b (M,) (σ_B,bond^f = s_b σ_B^f), or None
+    when every s_b is 1 (the failure test then skips the product).
     """
 
     x0: jax.Array
@@ -73,6 +76,8 @@ class Geometry:
     table: jax.Array
     mean_radius: jax.Array
     volume_ratio: jax.Array
+    frame: jax.Array | None = None
+    strength_scale: jax.Array | None = None
 
     @property
     def dim(self) -> int:
@@ -90,13 +95,35 @@ class Geometry:
 @pytree_dataclass
 class State:
     u: jax.Array  # (N, dim) displacement from x0
-    rot: jax.Array  # rotation from the reference: (N,) angle about z in 2D
+    rot: jax.Array  # rotation from the reference: (N,) angle about z in 2D, (N, 4) quaternion in 3D
     v: jax.Array  # (N, dim)
-    omega: jax.Array  # spin: (N,) in 2D
+    omega: jax.Array  # spin: (N,) in 2D, (N, 3) world frame in 3D
     f: jax.Array  # (N, dim) beam force on each DE at the current configuration
     tau: jax.Array  # beam moment on each DE, shaped as omega
     intact: jax.Array  # (M,) bool: bond not broken
     step: jax.Array  # () int: steps taken
+
+
+def inert_bonds(geo: Geometry, count: int, scaled: bool = False) -> dict:
+    """The bond fields of `geo` with `count` inert bonds appended (DE 0 to itself, chord
+    2r̄ along x, frame the identity, s_b = 1; callers start them broken): the padding of
+    batches and bond shards. scaled: give `strength_scale` even where `geo` has none (a
+    batch whose other members have one)."""
+    r = geo.mean_radius
+    dt = geo.d0.dtype
+
+    def pad(a, value):
+        return jnp.concatenate([a, jnp.full((count,) + a.shape[1:], value, a.dtype)])
+
+    d0 = pad(geo.d0, 0.0).at[geo.n_bonds:, 0].set(2.0 * r)
+    out = dict(i=pad(geo.i, 0), j=pad(geo.j, 0), d0=d0, L0=pad(geo.L0, 2.0 * r))
+    if geo.frame is not None:
+        eye = jnp.broadcast_to(jnp.eye(geo.dim, dtype=dt), (count, geo.dim, geo.dim))
+        out["frame"] = jnp.concatenate([geo.frame, eye])
+    if geo.strength_scale is not None or scaled:
+        base = jnp.ones((geo.n_bonds,), dt) if geo.strength_scale is None else geo.strength_scale
+        out["strength_scale"] = pad(base, 1.0)
+    return out
 
 
 def bond_table(pairs: np.ndarray, n: int) -> np.ndarray:
@@ -115,12 +142,15 @@ def bond_table(pairs: np.ndarray, n: int) -> np.ndarray:
 
 def make_geometry(sample: Sample, units: Units, dtype=jnp.float64) -> Geometry:
     """Geometry of `sample` in internal units (refuses a dimension not implemented)."""
-    dims.of(sample.dim)
+    d = dims.of(sample.dim)
     L = units.length
     x0 = sample.position / L
     pairs = sample.pairs
     d0 = x0[pairs[:, 1]] - x0[pairs[:, 0]]  # float64, then cast
     f = lambda a: jnp.asarray(a, dtype=dtype)  # noqa: E731
+    frame = d.bond_frames(d0)
+    scale = getattr(sample, "strength_scale", None)
+    scale = None if scale is None or np.all(np.asarray(scale) == 1.0) else f(scale)
     return Geometry(
         x0=f(x0), radius=f(sample.radius / L),
         i=jnp.asarray(pairs[:, 0], jnp.int32), j=jnp.asarray(pairs[:, 1], jnp.int32),
@@ -128,6 +158,7 @@ def make_geometry(sample: Sample, units: Units, dtype=jnp.float64) -> Geometry:
         table=jnp.asarray(bond_table(pairs, sample.n_particles)),
         mean_radius=f(sample.mean_radius / L),
         volume_ratio=f(sample.volume / sample.de_volume.sum()),
+        frame=None if frame is None else f(frame), strength_scale=scale,
     )
 
 
@@ -135,6 +166,8 @@ def rest_state(geo: Geometry, dtype=jnp.float64) -> State:
     n, m = geo.n_particles, geo.n_bonds
     d = dims.of(geo.dim)
     vec = jnp.zeros((n, geo.dim), dtype)
+    # s_b = 0: a bond broken from the start (a pre-existing crack)
+    intact = jnp.ones((m,), bool) if geo.strength_scale is None else geo.strength_scale > 0
     return State(u=vec, rot=d.rest_rotation(n, dtype), v=vec, omega=d.zero_spin(n, dtype),
-                 f=vec, tau=d.zero_spin(n, dtype), intact=jnp.ones((m,), bool),
+                 f=vec, tau=d.zero_spin(n, dtype), intact=intact,
                  step=jnp.zeros((), jnp.int32))

@@ -1,7 +1,7 @@
 """Linear statics of the beam lattice, linearised about its reference configuration.
 
 Each bond's element stiffness is minus the Jacobian (JAX, `jacfwd`) of its closed-form
-end loads (the dimension's `end_loads`) with respect to the end DOFs at zero
+end loads (the dimension's `element_loads`) with respect to the end DOFs at zero
 displacement; the global K (DOF `DOFS·p + c`: [u_x, u_y, θ] per DE in 2D) is assembled
 sparse (scipy). `solve` imposes prescribed DOFs; `rigid_pins` removes the rigid modes
 left free by them; `max_frequency` is the lattice's largest angular frequency (the
@@ -26,16 +26,17 @@ from jaxdem.sample.base import Sample
 
 
 @functools.partial(jax.jit, static_argnames=("dim",))
-def _local(d0, L0, EA, EI, dim):
+def _local(d0, L0, EA, EI, GJ, dim):
     d = dims.of(dim)
-    k = jax.jacfwd(d.end_loads)
-    return -jax.vmap(k, in_axes=(None, 0, 0, None, None))(jnp.zeros(2 * d.DOFS, d0.dtype),
-                                                         d0, L0, EA, EI)
+    k = jax.jacfwd(d.element_loads)
+    return -jax.vmap(k, in_axes=(None, 0, 0, None, None, None))(
+        jnp.zeros(2 * d.DOFS, d0.dtype), d0, L0, EA, EI, GJ)
 
 
-def local_stiffness(d0, L0, EA, EI):
-    """(M, 2·DOFS, 2·DOFS) element stiffness matrices of bonds d0 (M, dim), L0 (M,)."""
-    return _local(d0, L0, EA, EI, dim=int(d0.shape[-1]))
+def local_stiffness(d0, L0, EA, EI, GJ=0.0):
+    """(M, 2·DOFS, 2·DOFS) element stiffness matrices of bonds d0 (M, dim), L0 (M,);
+    GJ = G_B J_t, the torsion stiffness (3D)."""
+    return _local(d0, L0, EA, EI, GJ, dim=int(d0.shape[-1]))
 
 
 def element_dofs(sample: Sample) -> np.ndarray:
@@ -44,8 +45,10 @@ def element_dofs(sample: Sample) -> np.ndarray:
     return np.concatenate([k * pairs[:, :1] + np.arange(k), k * pairs[:, 1:] + np.arange(k)], axis=1)
 
 
-def stiffness(sample: Sample, young: float = 1.0, radius_ratio: float = 0.3) -> sp.csr_matrix:
-    """Global stiffness K [SI: N/m, N, N·m per unit DOF] of the intact bond network."""
+def stiffness(sample: Sample, young: float = 1.0, radius_ratio: float = 0.3,
+              poisson: float = defaults.BEAM_POISSON) -> sp.csr_matrix:
+    """Global stiffness K [SI: N/m, N, N·m per unit DOF] of the intact bond network
+    (ν_B sets the torsion stiffness G_B J_t = E_B I/(1 + ν_B) of the 3D law)."""
     d = dims.of(sample.dim)
     x0, pairs = sample.position, sample.pairs
     # lengths in units of r̄ keep the Jacobian well scaled; K is rescaled to SI below
@@ -53,7 +56,7 @@ def stiffness(sample: Sample, young: float = 1.0, radius_ratio: float = 0.3) -> 
     d0 = (x0[pairs[:, 1]] - x0[pairs[:, 0]]) / L
     _, A, I = (float(v) for v in section(radius_ratio, 1.0))
     kl = np.asarray(local_stiffness(jnp.asarray(d0), jnp.linalg.norm(jnp.asarray(d0), axis=1),
-                                    A, I))  # E = 1, lengths in r̄
+                                    A, I, I / (1.0 + poisson)))  # E = 1, lengths in r̄
     gs, qs = d.dof_scales(L)
     kl = kl * young * np.outer(gs, 1.0 / qs)
     n = sample.n_particles * d.DOFS
@@ -64,22 +67,25 @@ def stiffness(sample: Sample, young: float = 1.0, radius_ratio: float = 0.3) -> 
     return sp.coo_matrix((kl.ravel(), (rows, cols)), shape=(n, n)).tocsr()
 
 
-def rigid_pins(sample: Sample, held: np.ndarray, free_axis: int) -> np.ndarray:
+def rigid_pins(sample: Sample, held: np.ndarray, axis: int) -> np.ndarray:
     """DOFs to hold at zero so that K restricted to the rest is regular, given the DEs
-    `held` whose translation along the loading axis is prescribed: one translation along
-    `free_axis` per connected component that holds a prescribed DE, and every DOF of a
-    component that holds none. (2D: a prescribed axis and the rotation leave one free
-    translation per component.)"""
-    k = dims.of(sample.dim).DOFS
+    `held` whose translation along the loading `axis` is prescribed: in each connected
+    component that holds a prescribed DE, one DE's DOFs of the rigid modes left free (the
+    dimension's `rigid_dofs`: the transverse translation in 2D; both transverse
+    translations and the rotation about the axis in 3D), and every DOF of a component
+    that holds none."""
+    d = dims.of(sample.dim)
+    k = d.DOFS
     n = sample.n_particles
     adj = sp.coo_matrix((np.ones(sample.n_bonds), (sample.pairs[:, 0], sample.pairs[:, 1])), shape=(n, n))
     _, label = csgraph.connected_components(adj, directed=False)
+    free = np.asarray(d.rigid_dofs(axis))
     pins = []
     for c in np.unique(label):
         members = np.flatnonzero(label == c)
         anchored = members[held[members]]
         if anchored.size:
-            pins.append(k * anchored[0] + free_axis)
+            pins.extend(k * anchored[0] + free)
         else:
             pins.extend((k * members[:, None] + np.arange(k)).ravel())
     return np.asarray(pins, dtype=np.int64)
@@ -98,10 +104,11 @@ def solve(K: sp.spmatrix, fixed: np.ndarray, u: np.ndarray, load: np.ndarray | N
     return u
 
 
-def max_frequency(sample: Sample, young: float, radius_ratio: float, de_density: float) -> float:
+def max_frequency(sample: Sample, young: float, radius_ratio: float, de_density: float,
+                  poisson: float = defaults.BEAM_POISSON) -> float:
     """Largest angular frequency ω_max [rad/s] of the free lattice: the exact explicit
     stability limit is Δt < 2/ω_max."""
-    K = stiffness(sample, young, radius_ratio)
+    K = stiffness(sample, young, radius_ratio, poisson)
     m = de_density * sample.de_volume
     J = defaults.INERTIA_FACTOR * m * sample.radius**2
     s = 1.0 / np.sqrt(dims.of(sample.dim).dof_mass(m, J))

@@ -47,22 +47,24 @@ def check_fraction(fraction: float) -> float:
 _OMEGA_CACHE: dict = {}
 
 
-def stability_limit(sample: Sample, young: float, radius_ratio: float, de_density: float) -> float:
+def stability_limit(sample: Sample, young: float, radius_ratio: float, de_density: float,
+                    poisson: float = defaults.BEAM_POISSON) -> float:
     """Exact explicit limit 2/ω_max [s] of the linearised free lattice (cached: ω_max
-    scales as sqrt(E_B/ρ_DE) for a given geometry and λ)."""
-    key = (fingerprint(sample), float(radius_ratio))
+    scales as sqrt(E_B/ρ_DE) for a given geometry, λ and ν_B)."""
+    key = (fingerprint(sample), float(radius_ratio), float(poisson))
     if key not in _OMEGA_CACHE:
-        _OMEGA_CACHE[key] = max_frequency(sample, 1.0, radius_ratio, 1.0)
+        _OMEGA_CACHE[key] = max_frequency(sample, 1.0, radius_ratio, 1.0, poisson)
     return 2.0 / (_OMEGA_CACHE[key] * np.sqrt(young / de_density))
 
 
 def time_step(sample: Sample, young: float, radius_ratio: float, de_density: float,
-              fraction: float = defaults.DT_FRACTION) -> tuple[float, float]:
+              fraction: float = defaults.DT_FRACTION,
+              poisson: float = defaults.BEAM_POISSON) -> tuple[float, float]:
     """(Δt, Δt_c) [s] for `fraction` of Δt_c; refuses fractions beyond the stability limit."""
     check_fraction(fraction)
     dtc = critical_dt(sample, young, radius_ratio, de_density)
     dt = fraction * dtc
-    limit = stability_limit(sample, young, radius_ratio, de_density)
+    limit = stability_limit(sample, young, radius_ratio, de_density, poisson)
     if dt >= LIMIT_MARGIN * limit:
         raise TimeStepError(
             f"time step Δt = {dt:.4g} s ({fraction:g} Δt_c, Δt_c = {dtc:.4g} s) exceeds the "

@@ -140,7 +140,7 @@ def fragment_stats(n_particles: int, pairs: np.ndarray, intact: np.ndarray,
 @jax.jit
 def _virial(geo, coef, u, rot, intact):
     d = dims.of(geo.dim)
-    loads = d.loads(d.law(d.law_args(u, rot, geo, coef.k_axial, coef.k_bend)))
+    loads = d.loads(d.law(d.law_args(u, rot, geo, d.stiffness_of(coef))))
     Fi = -jnp.stack(loads.force_j, axis=1)  # force of each bond on its i end
     dvec = geo.d0 + (u[geo.j] - u[geo.i])
     T = (dvec[:, :, None] * Fi[:, None, :]) * intact.astype(u.dtype)[:, None, None]

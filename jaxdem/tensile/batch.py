@@ -61,9 +61,10 @@ def run(members: list[Member], *, breaking: bool = True, precision: str = "float
     mb = max(g.n_bonds for g in geos)
     k = max(g.table.shape[1] for g in geos)
     per_chunk = cfg.stride * cfg.records
+    scaled = any(g.strength_scale is not None for g in geos)  # one pytree structure for all
     lanes = []
     for m, g in zip(members, geos):
-        g = engine_batch.pad_geometry(g, n, mb, k)
+        g = engine_batch.pad_geometry(g, n, mb, k, scaled=scaled)
         v, w, intact, params, boundary = m.engine_inputs(units, dtype, n, mb)
         s = dataclasses.replace(rest_state(g, dtype), v=jnp.asarray(v, dtype),
                                 omega=jnp.asarray(w, dtype), intact=intact)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from jaxdem import defaults
 from jaxdem.engine.boundary import Boundary
 from jaxdem.engine.state import pytree_dataclass
 from jaxdem.sample.base import AXES, Sample, axis_index, faces
@@ -35,7 +36,10 @@ def check_protocol(name: str) -> str:
 
 
 def check_axis(sample: Sample, axis) -> int:
-    """The loading axis as an index, refusing one the sample does not have."""
+    """The loading axis as an index, refusing one the sample does not have; None: the
+    dimension's default (x in 2D, z in 3D)."""
+    if axis is None:
+        axis = defaults.LOADING_AXES.get(sample.dim, defaults.LOADING_AXIS)
     a = axis_index(axis)
     if not 0 <= a < sample.dim:
         raise ValueError(f"loading axis {axis!r} does not exist in a {sample.dim}D sample "

@@ -109,8 +109,9 @@ def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
         return _CACHE[key]
     wall0 = time.perf_counter()
     young, lam = float(beam.young), float(beam.radius_ratio)
-    dt, _ = stability.time_step(sample, young, lam, de_density, dt_fraction)
-    st = statics.tensile(sample, young, lam, axis=a)
+    nu = float(beam.poisson)
+    dt, _ = stability.time_step(sample, young, lam, de_density, dt_fraction, poisson=nu)
+    st = statics.tensile(sample, young, lam, axis=a, poisson=nu)
     length = float(sample.extent()[a])
     rho = de_density * sample.de_volume.sum() / sample.volume
     transit = length / math.sqrt(st.young / rho)
@@ -177,7 +178,8 @@ def quasistatic_field(sample: Sample, beam: BeamParams | None = None,
     """
     if static is None:
         beam = BeamParams() if beam is None else beam
-        static = statics.tensile(sample, float(beam.young), float(beam.radius_ratio), axis=axis)
+        static = statics.tensile(sample, float(beam.young), float(beam.radius_ratio), axis=axis,
+                                 poisson=float(beam.poisson))
     a = static.axis
     delta = static.strain * float(sample.extent()[a])
     velocity = static.displacement / delta

@@ -160,7 +160,10 @@ class Plan:
         params = Params(beam=self.beam, de_density=self.de_density, dt=self.dt)
         boundary = make_boundary(s, units, axis=self.axis, v_max=self.v_max,
                                  ramp_time=self.ramp_time, n_particles=n)
-        return v, w, jnp.arange(m) < s.n_bonds, params, boundary
+        intact = np.zeros(m, bool)
+        scale = getattr(s, "strength_scale", None)
+        intact[:s.n_bonds] = True if scale is None else np.asarray(scale) > 0  # s_b = 0: cracked
+        return v, w, jnp.asarray(intact), params, boundary
 
     def stop_rule(self, stride: int, stop="broken"):
         """history -> reason | None: "broken" (`analysis.broken_stop`, tensile_test's
@@ -180,7 +183,7 @@ def prepare(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "static
             breaking: bool = True, max_strain: float | None = None,
             max_steps: int | None = None, max_time: float | None = None,
             dt_fraction: float = defaults.DT_FRACTION, precision: str = "float64",
-            ramp_time: float | None = None, axis=defaults.LOADING_AXIS,
+            ramp_time: float | None = None, axis=None,
             backend: str = defaults.BACKEND, label: str = "") -> Plan:
     """Check the inputs and derive ρ_DE, Δt, the static E, t_eq, the ramp, V_max, the step
     limit and the protocol's initial field (arguments as `tensile_test`)."""
@@ -196,8 +199,9 @@ def prepare(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "static
     if max_steps is not None and int(max_steps) < 1:
         raise ValueError(f"max steps must be >= 1, got {max_steps!r}")
     young, lam = float(beam.young), float(beam.radius_ratio)
-    dt, dtc = stability.time_step(sample, young, lam, rho_de, dt_fraction)
-    static = statics.tensile(sample, young, lam, axis=a)
+    nu = float(beam.poisson)
+    dt, dtc = stability.time_step(sample, young, lam, rho_de, dt_fraction, poisson=nu)
+    static = statics.tensile(sample, young, lam, axis=a, poisson=nu)
     length = float(sample.extent()[a])
     rho = rho_de * sample.de_volume.sum() / sample.volume
     c0 = math.sqrt(static.young / rho)
@@ -286,7 +290,7 @@ def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "s
                  max_steps: int | None = None, max_time: float | None = None,
                  dt_fraction: float = defaults.DT_FRACTION,
                  precision: str = "float64", record_every: int | None = None,
-                 ramp_time: float | None = None, axis=defaults.LOADING_AXIS,
+                 ramp_time: float | None = None, axis=None,
                  backend: str = defaults.BACKEND, reduction: str = defaults.REDUCTION,
                  stop_when_broken: bool = True, energies: bool = True,
                  snapshots: int = 0, progress: bool = False) -> TensileResult:

@@ -39,9 +39,10 @@ _CACHE: dict = {}
 
 def tensile(sample: Sample, young: float = defaults.BEAM_YOUNG,
             radius_ratio: float = defaults.BEAM_RADIUS_RATIO, strain: float = 1e-4,
-            K: sp.spmatrix | None = None, axis="x") -> StaticResult:
+            K: sp.spmatrix | None = None, axis="x",
+            poisson: float = defaults.BEAM_POISSON) -> StaticResult:
     """Static uniaxial tension of `sample` along `axis`; pass `K` (the E_B = 1
-    stiffness) to bypass the cache."""
+    stiffness) to bypass the cache. poisson: ν_B (the torsion stiffness of 3D beams)."""
     if not (np.isfinite(young) and young > 0):
         raise ValueError(f"beam Young's modulus must be positive, got {young!r}")
     if not (np.isfinite(radius_ratio) and radius_ratio > 0):
@@ -49,12 +50,12 @@ def tensile(sample: Sample, young: float = defaults.BEAM_YOUNG,
     dims.of(sample.dim)
     a = check_axis(sample, axis)
     if K is not None:
-        return _scaled(_tensile_unit(sample, radius_ratio, strain, K, a), young)
-    key = (fingerprint(sample), float(radius_ratio), float(strain), a)
+        return _scaled(_tensile_unit(sample, radius_ratio, strain, K, a, poisson), young)
+    key = (fingerprint(sample), float(radius_ratio), float(strain), a, float(poisson))
     if key not in _CACHE:
         if len(_CACHE) >= 8:
             _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = _tensile_unit(sample, radius_ratio, strain, None, a)
+        _CACHE[key] = _tensile_unit(sample, radius_ratio, strain, None, a, poisson)
     return _scaled(_CACHE[key], young)
 
 
@@ -79,16 +80,17 @@ def constraints(sample: Sample, axis: int, delta: float):
     u[k * np.flatnonzero(high) + axis] = delta
     fixed = np.zeros(k * sample.n_particles, bool)
     fixed[k * np.flatnonzero(held) + axis] = True
-    fixed[statics.rigid_pins(sample, held, transverse_axis(sample, axis))] = True
+    fixed[statics.rigid_pins(sample, held, axis)] = True
     return fixed, u
 
 
-def _tensile_unit(sample: Sample, radius_ratio: float, strain: float, K, axis: int) -> StaticResult:
+def _tensile_unit(sample: Sample, radius_ratio: float, strain: float, K, axis: int,
+                  poisson: float) -> StaticResult:
     """The tensile solve for E_B = 1."""
     d = dims.of(sample.dim)
     k, n = d.DOFS, sample.n_particles
     ext = sample.extent()
-    K = statics.stiffness(sample, 1.0, radius_ratio) if K is None else K
+    K = statics.stiffness(sample, 1.0, radius_ratio, poisson) if K is None else K
     fixed, u = constraints(sample, axis, strain * ext[axis])
     u = statics.solve(K, fixed, u)
     f = -(K @ u)  # beam loads on the DEs
@@ -105,6 +107,8 @@ def _tensile_unit(sample: Sample, radius_ratio: float, strain: float, K, axis: i
 
 
 def moduli(sample: Sample, young: float = defaults.BEAM_YOUNG,
-           radius_ratio: float = defaults.BEAM_RADIUS_RATIO, axis="x") -> StaticResult:
-    """Macroscopic E [Pa] and ν of `sample` for beams of modulus `young` and ratio λ."""
-    return tensile(sample, young, radius_ratio, axis=axis)
+           radius_ratio: float = defaults.BEAM_RADIUS_RATIO, axis="x",
+           poisson: float = defaults.BEAM_POISSON) -> StaticResult:
+    """Macroscopic E [Pa] and ν of `sample` for beams of modulus `young`, ratio λ and
+    Poisson ratio ν_B (3D torsion)."""
+    return tensile(sample, young, radius_ratio, axis=axis, poisson=poisson)

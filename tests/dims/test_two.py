@@ -105,10 +105,10 @@ def test_interface_loads_are_the_law_with_the_engine_signs():
                                                       z.axial, z.bending))
 
 
-def test_end_loads_jacobian_is_a_symmetric_element_stiffness():
+def test_element_loads_jacobian_is_a_symmetric_element_stiffness():
     d0 = jnp.array([2.0, 0.0])
     q = jnp.zeros(2 * two.DOFS)
-    K = -jax.jacfwd(two.end_loads)(q, d0, 2.0, EA, EI)
+    K = -jax.jacfwd(two.element_loads)(q, d0, 2.0, EA, EI, 0.0)
     np.testing.assert_allclose(K, K.T, rtol=0, atol=1e-15 * float(jnp.abs(K).max()))
     np.testing.assert_allclose(K[0, 0], EA / 2.0, rtol=1e-13)
     np.testing.assert_allclose(K[1, 1], 12 * EI / 8.0, rtol=1e-13)

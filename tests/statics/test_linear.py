@@ -50,7 +50,7 @@ def test_rigid_pins_make_the_held_system_regular():
     s = triangular_lattice(6, 5, 1.0)  # unit radius: translations and rotations alike scaled
     low, high = faces(s, 0)
     held = low | high
-    pins = statics.rigid_pins(s, held, free_axis=1)
+    pins = statics.rigid_pins(s, held, axis=0)
     assert pins.size == 1 and pins[0] % 3 == 1 and held[pins[0] // 3]  # one u_y, on a held DE
     K = statics.stiffness(s, 1.0, LAM).toarray()
     fixed = np.zeros(3 * s.n_particles, bool)
@@ -60,7 +60,7 @@ def test_rigid_pins_make_the_held_system_regular():
     w = np.linalg.eigvalsh(K[np.ix_(free, free)])
     assert w.min() > 1e-10 * w.max()  # no rigid mode left
     # a component with no prescribed DE is pinned whole
-    pins = statics.rigid_pins(s, np.zeros(s.n_particles, bool), free_axis=1)
+    pins = statics.rigid_pins(s, np.zeros(s.n_particles, bool), axis=0)
     np.testing.assert_array_equal(np.sort(pins), np.arange(3 * s.n_particles))
 
 

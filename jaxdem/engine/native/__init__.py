@@ -152,7 +152,8 @@ def _require():
 # implemented in beam_kernel.cc (and added here) before the native backend accepts it:
 # otherwise its forward pass would ignore what its derivatives (the JAX step) honour.
 COEF_FIELDS = frozenset({"inv_m", "inv_J", "mass", "inertia", "EA", "EI", "A", "I", "rb",
-                         "strength", "dt", "k_axial", "k_bend"})
+                         "strength", "dt", "k_axial", "k_bend",
+                         "k_twist"})  # k_twist: torsion, 3D only (the 2D law has none)
 CONFIG_FIELDS = frozenset({"units", "stride", "records", "breaking", "backend", "reduction",
                            "energies", "precision", "unroll", "checkpoint"})
 BOUNDARY_FIELDS = frozenset({"fixed", "moving", "drive", "probe", "axis", "program", "record"})
@@ -165,6 +166,9 @@ def check(geo, coef=None, cfg=None, boundary=None, dtype=None) -> None:
     if geo.dim not in DIMS:
         raise NativeUnavailable(f"the native kernel implements 2D only, not {geo.dim}D; "
                                 'use backend="jax"')
+    if geo.strength_scale is not None:
+        raise NativeUnavailable("the native kernel does not implement per-bond strength "
+                                '(strength_scale); use backend="jax"')
     if dtype is not None and jnp.dtype(dtype) not in _TARGETS:
         raise NativeUnavailable(f"the native kernel takes float64 or float32, not {dtype}")
     for obj, known, what in ((coef, COEF_FIELDS, "coefficient"), (cfg, CONFIG_FIELDS, "configuration"),
