@@ -29,8 +29,10 @@ Two forms of the same law: the one-bond functions (`kinematics`, `energy`, `end_
 (`bond_law`, `bond_energy_law`: struct-of-arrays (M,) columns, every frame written as its
 difference from the reference — R_k = I + S_k, C = C0 + δC, Cᵀ F_k = I + X_k — so the small
 rotations and strains of an intact bond never cancel against 1; float32 keeps them).
-The hot path's loads are the autodiff gradient (`jax.vjp`) of its energy: exact by
-construction.
+The hot path's loads are the exact gradient of its energy in closed form (`bond_law`),
+checked against autodiff of the one-bond energy to round-off (tests/dims/test_three.py):
+XLA's reverse mode of the column law cost ≈ 1.7 µs a bond on CPU (it recomputes the
+shared forward in every consumer), the closed form a fraction of that.
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from jaxdem.dims import two
 
 DIM = 3
 ROTATION_DOFS = 3
@@ -88,7 +92,7 @@ def rotation_log(R):
     c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)  # cos φ
     small = (s2 < _SMALL) & (c > 0.0)  # near the identity (near π: no series, φ/sin φ → ∞)
     s = jnp.sqrt(jnp.where(small, 1.0, jnp.maximum(s2, 1e-300)))
-    ratio = jnp.where(small, 1.0 + s2 / 6.0, jnp.arctan2(s, c) / s)  # φ / sin φ
+    ratio = jnp.where(small, 1.0 + s2 / 6.0, two.atan2(s, c) / s)  # φ / sin φ
     return ratio[..., None] * vee
 
 
@@ -200,19 +204,21 @@ def _rot_delta(q, c):
 
 
 def _log_of_identity_plus(X):
-    """The rotation vector of I + X (X as rows of columns), as `rotation_log`."""
+    """(rotation vector of I + X, sin φ, cos φ) (X as rows of columns), as `rotation_log`;
+    atan2 is `jaxdem.dims.two.atan2` (vectorised; XLA CPU calls libm per element)."""
     vee = (0.5 * (X[2][1] - X[1][2]), 0.5 * (X[0][2] - X[2][0]), 0.5 * (X[1][0] - X[0][1]))
     s2 = _dot(vee, vee)
     c = 1.0 + 0.5 * (X[0][0] + X[1][1] + X[2][2])
     small = (s2 < _SMALL) & (c > 0.0)
     s = jnp.sqrt(jnp.where(small, 1.0, jnp.maximum(s2, 1e-300)))
-    ratio = jnp.where(small, 1.0 + s2 / 6.0, jnp.arctan2(s, c) / s)
-    return _scale(ratio, vee)
+    ratio = jnp.where(small, 1.0 + s2 / 6.0, two.atan2(s, c) / s)
+    return _scale(ratio, vee), s, c
 
 
 def _soa_kinematics(C0, L0, du, q_i, q_j):
-    """(L − L0, θ_i, θ_j) of every bond from columns: C0 = (e0, a0, b0) 3-tuples of (M,),
-    du a 3-tuple, q_i, q_j 4-tuples."""
+    """The kinematics of every bond from columns (C0 = (e0, a0, b0) 3-tuples of (M,), du a
+    3-tuple, q_i, q_j 4-tuples): a dict with ext = L − L0, L, the corotated frame e, a, b,
+    s = ā·e, r = |a'|, the end frames' a-columns Fa_i, Fa_j, and θ_i, θ_j."""
     e0, a0, b0 = C0
     d = _add(_scale(L0, e0), du)
     L = jnp.sqrt(_dot(d, d))
@@ -229,50 +235,85 @@ def _soa_kinematics(C0, L0, du, q_i, q_j):
     da = _add(_scale(1.0 / r, dap), _scale(-h / (r * (1.0 + r)), a0))  # a − a0
     db = _add(_add(_cross(de, a0), _cross(e0, da)), _cross(de, da))  # b − b0
     dC = (de, da, db)
-    thetas = []
+    logs = []
     for Sk in S:
         F = [_add(C0[c], Sk[c]) for c in range(3)]
         X = [[_dot(C0[r_], Sk[c]) + _dot(dC[r_], F[c]) for c in range(3)] for r_ in range(3)]
-        thetas.append(_log_of_identity_plus(X))
-    return ext, thetas[0], thetas[1]
+        logs.append(_log_of_identity_plus(X))
+    return dict(ext=ext, L=L, inv_L=inv_L, e=e, a=_add(a0, da), b=_add(b0, db), s=s, r=r,
+                Fa_i=_add(a0, S[0][1]), Fa_j=_add(a0, S[1][1]), theta_i=logs[0][0],
+                theta_j=logs[1][0], sc_i=logs[0][1:], sc_j=logs[1][1:])
+
+
+def _generalised(k, ti, tj, k_axial, k_twist, k_bend):
+    """(N, T, M_i2, M_i3, M_j2, M_j3) = ∂U/∂(L, θ)."""
+    return (k_axial * k["ext"], k_twist * (tj[0] - ti[0]), k_bend * (2.0 * ti[1] + tj[1]),
+            k_bend * (2.0 * ti[2] + tj[2]), k_bend * (ti[1] + 2.0 * tj[1]),
+            k_bend * (ti[2] + 2.0 * tj[2]))
 
 
 def _soa_energy(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend):
-    """(U, (N, T, M_i2, M_i3, M_j2, M_j3)) of every bond."""
-    ext, ti, tj = _soa_kinematics(C0, L0, du, q_i, q_j)
+    """U of every bond."""
+    k = _soa_kinematics(C0, L0, du, q_i, q_j)
+    ti, tj = k["theta_i"], k["theta_j"]
     twist = tj[0] - ti[0]
-    U = (0.5 * k_axial * ext**2 + 0.5 * k_twist * twist**2
-         + k_bend * (ti[1]**2 + ti[1] * tj[1] + tj[1]**2 + ti[2]**2 + ti[2] * tj[2] + tj[2]**2))
-    gen = (k_axial * ext, k_twist * twist, k_bend * (2.0 * ti[1] + tj[1]),
-           k_bend * (2.0 * ti[2] + tj[2]), k_bend * (ti[1] + 2.0 * tj[1]),
-           k_bend * (ti[2] + 2.0 * tj[2]))
-    return U, gen
+    return (0.5 * k_axial * k["ext"]**2 + 0.5 * k_twist * twist**2
+            + k_bend * (ti[1]**2 + ti[1] * tj[1] + tj[1]**2 + ti[2]**2 + ti[2] * tj[2] + tj[2]**2))
 
 
-def _moment(q, g):
-    """∂U/∂φ for q → exp(φ) ⊗ q from the quaternion gradient g: ½(w g_v − g_w v + v × g_v)."""
-    w, v, gw, gv = q[0], q[1:], g[0], g[1:]
-    x = _cross(v, gv)
-    return tuple(0.5 * (w * gv[k] - gw * v[k] + x[k]) for k in range(3))
+# c2(θ) = 1/θ² − (1 + cos θ)/(2θ sin θ) of the inverse left Jacobian, series below θ² = 1e-2
+# (next term θ⁸/47 900 160: below 3e-16 there; the direct form loses ≈ 3 digits at θ = 0.1)
+_C2_SERIES = (1.0 / 12.0, 1.0 / 720.0, 1.0 / 30240.0, 1.0 / 1209600.0)
+
+
+def _jl_inv_t(theta, sin_cos, g):
+    """J_l⁻ᵀ(θ) g = g + ½ θ × g + c2(θ) θ × (θ × g): how ∂U/∂θ becomes ∂U/∂w for a left
+    perturbation θ = log(exp(w) Y) (w in the corotated frame); sin_cos: (sin |θ|, cos |θ|)
+    from the logarithm."""
+    t2 = _dot(theta, theta)
+    small = t2 < 1e-2
+    t2s = jnp.where(small, 1.0, t2)
+    sin_t = jnp.where(small, 1.0, sin_cos[0])
+    direct = 1.0 / t2s - (1.0 + sin_cos[1]) / (2.0 * jnp.sqrt(t2s) * sin_t)
+    series = _C2_SERIES[0] + t2 * (_C2_SERIES[1] + t2 * (_C2_SERIES[2] + t2 * _C2_SERIES[3]))
+    c2 = jnp.where(small, series, direct)
+    x = _cross(theta, g)
+    y = _cross(theta, x)
+    return tuple(g[c] + 0.5 * x[c] + c2 * y[c] for c in range(3))
 
 
 def bond_law(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend):
     """Loads of every bond, columns: (force on j (3), moment on DE i (3), moment on DE j
-    (3), N, largest bending moment magnitude, T). Force on i: minus force on j."""
-    def U(du, q_i, q_j):
-        return _soa_energy(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend)
+    (3), N, largest bending moment magnitude, T). Force on i: minus force on j.
 
-    energy_, vjp, gen = jax.vjp(U, du, q_i, q_j, has_aux=True)
-    g_du, g_qi, g_qj = vjp(jnp.ones_like(energy_))
-    N, T, mi2, mi3, mj2, mj3 = gen
+    The exact gradient of U in closed form (docs/model.md §3, "3D"): with g_k = ∂U/∂θ_k,
+    p_k = J_l⁻ᵀ(θ_k) g_k in the corotated frame C = [e, a, b], P_k = C p_k, Q = p_i + p_j,
+    the frame's own rotation ψ (ψ_e = [½ φ_i·(F_ia × b) + ½ φ_j·(F_ja × b) − s b·δd/L]/r,
+    ψ_a = −b·δd/L, ψ_b = a·δd/L) gives
+    ∂U/∂d = N e + (Q_e s/r + Q_a) b/L − Q_b a/L and ∂U/∂φ_k = P_k − Q_e (F_ka × b)/(2r)."""
+    k = _soa_kinematics(C0, L0, du, q_i, q_j)
+    ti, tj = k["theta_i"], k["theta_j"]
+    N, T, mi2, mi3, mj2, mj3 = _generalised(k, ti, tj, k_axial, k_twist, k_bend)
+    p_i = _jl_inv_t(ti, k["sc_i"], (-T, mi2, mi3))
+    p_j = _jl_inv_t(tj, k["sc_j"], (T, mj2, mj3))
+    e, a, b, inv_L = k["e"], k["a"], k["b"], k["inv_L"]
+    q_e, q_a, q_b = p_i[0] + p_j[0], p_i[1] + p_j[1], p_i[2] + p_j[2]
+    cb = (q_e * k["s"] / k["r"] + q_a) * inv_L
+    ca = q_b * inv_L
+    force_j = tuple(-(N * e[c] + cb * b[c] - ca * a[c]) for c in range(3))  # −∂U/∂d
+    half = 0.5 * q_e / k["r"]
+
+    def moment(p, Fa):  # −∂U/∂φ
+        x = _cross(Fa, b)
+        return tuple(-(p[0] * e[c] + p[1] * a[c] + p[2] * b[c] - half * x[c]) for c in range(3))
+
     bending = jnp.sqrt(jnp.maximum(mi2 * mi2 + mi3 * mi3, mj2 * mj2 + mj3 * mj3))
-    neg = lambda a: tuple(-x for x in a)  # noqa: E731
-    return (neg(g_du), neg(_moment(q_i, g_qi)), neg(_moment(q_j, g_qj)), N, bending, T)
+    return (force_j, moment(p_i, k["Fa_i"]), moment(p_j, k["Fa_j"]), N, bending, T)
 
 
 def bond_energy_law(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend):
     """U of every bond, columns."""
-    return _soa_energy(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend)[0]
+    return _soa_energy(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend)
 
 
 # --- the dimension interface (every jaxdem.dims module provides these) ---------------
