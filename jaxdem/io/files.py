@@ -1,10 +1,14 @@
 """Sample and run files (HDF5, docs/model.md §7), validated on read and written atomically.
 
-Sample file: root attrs format="jaxdem-sample", version=1, dim, length, thickness,
-de_density; datasets particles/position, particles/radius, bonds/pairs; optional
-pores/center, pores/radius. We also write the optional attrs `material_density` (ρ of
-the dense material that ρ_DE came from) and `mean_radius` (r̄ of the dense sample);
-readers treat both as optional (r̄ = thickness/2 in 2D when absent).
+Sample file: root attrs format="jaxdem-sample", version (written: 2; read: 1 or 2), dim,
+length, thickness (2D only from version 2), de_density; datasets particles/position,
+particles/radius, bonds/pairs; optional pores/center, pores/radius, and (version 2)
+particles/orientation (N, 4) unit quaternions w, x, y, z (3D) and bonds/strength_scale
+(M,) per-bond strength factors s_b ≥ 0. We also write the optional attrs
+`material_density` (ρ of the dense material that ρ_DE came from) and `mean_radius` (r̄ of
+the dense sample); readers treat both as optional (when absent r̄ = thickness/2 in 2D, the
+mean of the radii in 3D). A version-1 file is read as it always was (2D files need their
+thickness; a 3D one's thickness, if any, is ignored).
 
 Run file: root attrs format="jaxdem-run", version=1, the run configuration (with
 `loading_axis`), the sample's SHA-256, results; datasets history/*, optional
@@ -30,7 +34,9 @@ from jaxdem.sample.base import Sample, SampleError
 
 SAMPLE_FORMAT = "jaxdem-sample"
 RUN_FORMAT = "jaxdem-run"
-VERSION = 1
+VERSION = 1  # run files (and sweep files, which share their layout)
+SAMPLE_VERSION = 2  # sample files written by this version
+SAMPLE_VERSIONS_READ = (1, 2)  # sample files this version reads
 
 HISTORY_KEYS = ("time", "strain", "strain_rate", "stress_min", "stress_max", "stress",
                 "broken_ratio", "kinetic_energy", "strain_energy")  # in memory
@@ -93,16 +99,21 @@ def open_h5(path, error=ValueError) -> h5py.File:
 
 
 def read_sample(path) -> Sample:
-    """Read and validate a sample file; any problem raises SampleError naming it."""
+    """Read and validate a sample file (version 1 or 2); any problem raises SampleError naming it."""
     path = Path(path)
     with open_h5(path, SampleError) as f:
         a = f.attrs
         fmt = attr_str(a.get("format", ""))
         if fmt != SAMPLE_FORMAT:
             raise SampleError(f"{path}: attribute format is {fmt!r}, expected {SAMPLE_FORMAT!r}")
-        if int(a.get("version", -1)) != VERSION:
-            raise SampleError(f"{path}: unsupported sample version {a.get('version')!r} (expected {VERSION})")
-        for key in ("dim", "length", "thickness", "de_density"):
+        try:
+            version = int(a.get("version", -1))
+        except (TypeError, ValueError):
+            version = -1
+        if version not in SAMPLE_VERSIONS_READ:
+            raise SampleError(f"{path}: unsupported sample version {a.get('version')!r} (this jaxdem reads "
+                              f"versions {', '.join(map(str, SAMPLE_VERSIONS_READ))})")
+        for key in ("dim", "length", "de_density"):
             if key not in a:
                 raise SampleError(f"{path}: missing root attribute {key!r}")
         for key in ("particles/position", "particles/radius", "bonds/pairs"):
@@ -111,6 +122,9 @@ def read_sample(path) -> Sample:
         dim = int(a["dim"])
         if dim not in (2, 3):
             raise SampleError(f"{path}: dim must be 2 or 3, got {dim}")
+        if (dim == 2 or version == 1) and "thickness" not in a:
+            raise SampleError(f"{path}: missing root attribute 'thickness'"
+                              + (" (a 2D sample's volume is t L_x L_y)" if dim == 2 else ""))
         pos = np.asarray(f["particles/position"][...])
         if pos.ndim != 2 or pos.shape[1] != dim:
             raise SampleError(f"{path}: particles/position has shape {pos.shape}, expected (N, {dim})")
@@ -119,18 +133,35 @@ def read_sample(path) -> Sample:
             if "pores/radius" not in f:
                 raise SampleError(f"{path}: pores/center without pores/radius")
             pores_c, pores_r = f["pores/center"][...], f["pores/radius"][...]
+        optional = {}
+        for key, name in (("particles/orientation", "orientation"), ("bonds/strength_scale", "strength_scale")):
+            if key in f:
+                if not isinstance(f[key], h5py.Dataset):
+                    raise SampleError(f"{path}: {key} must be a dataset")
+                optional[name] = np.asarray(f[key][...])
+                if not np.issubdtype(optional[name].dtype, np.number) or np.issubdtype(optional[name].dtype,
+                                                                                        np.complexfloating):
+                    raise SampleError(f"{path}: {key} must hold real numbers, got dtype {optional[name].dtype}")
+        radius = f["particles/radius"][...]
         try:
+            if "mean_radius" in a:
+                mean_radius = float(a["mean_radius"])
+            elif dim == 3:  # r̄ of a foreign 3D file: its own mean radius
+                mean_radius = float(np.mean(radius)) if np.size(radius) else None
+            else:
+                mean_radius = None  # 2D: t / 2
             return Sample(
                 position=pos,
-                radius=f["particles/radius"][...],
+                radius=radius,
                 pairs=f["bonds/pairs"][...],
                 length=np.asarray(a["length"], dtype=np.float64),
-                thickness=float(a["thickness"]),
+                thickness=float(a["thickness"]) if dim == 2 else None,
                 de_density=float(a["de_density"]),
                 material_density=float(a["material_density"]) if "material_density" in a else None,
                 pore_center=pores_c,
                 pore_radius=pores_r,
-                mean_radius=float(a["mean_radius"]) if "mean_radius" in a else None,
+                mean_radius=mean_radius,
+                **optional,
             )
         except SampleError as e:
             raise SampleError(f"{path}: {e}") from None
@@ -139,16 +170,18 @@ def read_sample(path) -> Sample:
 
 
 def write_sample(sample: Sample, path, overwrite: bool = True) -> Path:
-    """Write `sample` to `path` atomically (never leaves a partial file)."""
+    """Write `sample` to `path` atomically as a version-2 file (never leaves a partial file,
+    never touches an existing `path` when it fails)."""
     path = Path(path)
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path} exists (refusing to overwrite)")
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"] = SAMPLE_FORMAT
-        f.attrs["version"] = VERSION
+        f.attrs["version"] = SAMPLE_VERSION
         f.attrs["dim"] = sample.dim
         f.attrs["length"] = np.asarray(sample.length, np.float64)
-        f.attrs["thickness"] = sample.thickness
+        if sample.dim == 2:
+            f.attrs["thickness"] = sample.thickness
         f.attrs["de_density"] = sample.de_density
         if sample.material_density is not None:
             f.attrs["material_density"] = sample.material_density
@@ -156,6 +189,10 @@ def write_sample(sample: Sample, path, overwrite: bool = True) -> Path:
         f.create_dataset("particles/position", data=sample.position.astype(np.float64))
         f.create_dataset("particles/radius", data=sample.radius.astype(np.float64))
         f.create_dataset("bonds/pairs", data=sample.pairs.astype(np.int64))
+        if sample.orientation is not None:
+            f.create_dataset("particles/orientation", data=sample.orientation.astype(np.float64))
+        if sample.strength_scale is not None:
+            f.create_dataset("bonds/strength_scale", data=sample.strength_scale.astype(np.float64))
         if sample.pore_center is not None:
             f.create_dataset("pores/center", data=sample.pore_center)
             f.create_dataset("pores/radius", data=sample.pore_radius)

@@ -1,9 +1,12 @@
 """The `Sample`: reference geometry of a bonded packing (host side, numpy, SI units).
 
 A sample is what a sample file holds (docs/model.md §7): DE centres and radii, the bond
-pairs (i < j), the box `length`, the slab `thickness` t = 2 r̄ of the dense sample and the
-DE density ρ_DE. Pores (centres, radii) are kept when present. Everything is validated on
-construction, so no engine code ever sees a malformed sample.
+pairs (i < j), the box `length`, the slab `thickness` t = 2 r̄ of the dense sample (2D
+only: a 3D sample has none, its volume is L_x L_y L_z) and the DE density ρ_DE. Pores
+(centres, radii), the reference orientations of the DEs (3D, unit quaternions w, x, y, z)
+and a per-bond strength factor s_b (s_b = 0: a bond broken from the start, a pre-existing
+crack) are kept when present. Everything is validated on construction, so no engine code
+ever sees a malformed sample.
 """
 
 from __future__ import annotations
@@ -24,22 +27,27 @@ class Sample:
 
     position: (N, dim) DE centres [m]; radius: (N,) [m]; pairs: (M, 2) int64 bond ends,
     i < j; length: (dim,) box size of the (dense) sample [m]; thickness: slab thickness
-    t [m] (2D); de_density: ρ_DE [kg/m³]; material_density: the macroscopic density ρ of
-    the dense material ρ_DE was derived from [kg/m³] (None when unknown); mean_radius:
-    r̄ of the dense sample [m] (None: t/2 in 2D, where t = 2 r̄ by definition; a 3D sample
-    must give it).
+    t [m] (2D; in 3D it is meaningless: pass None, any value given is dropped and the
+    field reads None); de_density: ρ_DE [kg/m³]; material_density: the macroscopic
+    density ρ of the dense material ρ_DE was derived from [kg/m³] (None when unknown);
+    mean_radius: r̄ of the dense sample [m] (None: t/2 in 2D, where t = 2 r̄ by definition;
+    a 3D sample must give it); orientation: (N, 4) unit quaternions (w, x, y, z) of the
+    DEs' reference body frames (3D only; None: identity); strength_scale: (M,) per-bond
+    strength factor s_b ≥ 0, σ_B,bond^f = s_b σ_B^f (None: all ones; 0: broken at t = 0).
     """
 
     position: np.ndarray
     radius: np.ndarray
     pairs: np.ndarray
     length: np.ndarray
-    thickness: float
+    thickness: float | None
     de_density: float
     material_density: float | None = None
     pore_center: np.ndarray | None = None
     pore_radius: np.ndarray | None = None
     mean_radius: float | None = None
+    orientation: np.ndarray | None = None
+    strength_scale: np.ndarray | None = None
 
     def __post_init__(self):
         pos = np.asarray(self.position, dtype=np.float64)
@@ -56,7 +64,13 @@ class Sample:
             if not ok:
                 raise SampleError(f"bonds/pairs must hold integer particle indices, got dtype {pairs.dtype}")
         object.__setattr__(self, "pairs", pairs.astype(np.int64))
-        object.__setattr__(self, "thickness", float(self.thickness))
+        planar = pos.ndim == 2 and pos.shape[1] == 2
+        if planar:
+            if self.thickness is None:
+                raise SampleError("a 2D sample must give its thickness (attribute 'thickness')")
+            object.__setattr__(self, "thickness", float(self.thickness))
+        else:  # 3D: V = L_x L_y L_z, no slab
+            object.__setattr__(self, "thickness", None)
         object.__setattr__(self, "de_density", float(self.de_density))
         if self.material_density is not None:
             object.__setattr__(self, "material_density", float(self.material_density))
@@ -67,6 +81,10 @@ class Sample:
             object.__setattr__(self, "mean_radius", 0.5 * float(self.thickness))
         elif self.mean_radius is not None:
             object.__setattr__(self, "mean_radius", float(self.mean_radius))
+        if self.orientation is not None:
+            object.__setattr__(self, "orientation", np.asarray(self.orientation, np.float64))
+        if self.strength_scale is not None:
+            object.__setattr__(self, "strength_scale", np.asarray(self.strength_scale, np.float64))
         validate(self)
 
     @property
@@ -83,7 +101,7 @@ class Sample:
 
     @property
     def volume(self) -> float:
-        """Macroscopic volume V = t · L_x · L_y (2D) [m³]."""
+        """Macroscopic volume V = t · L_x · L_y (2D), L_x · L_y · L_z (3D) [m³]."""
         if self.dim == 2:
             return float(self.thickness * self.length[0] * self.length[1])
         return float(np.prod(self.length))
@@ -111,6 +129,21 @@ class Sample:
 
     def bonds_per_de(self) -> float:
         return 2.0 * self.n_bonds / max(self.n_particles, 1)
+
+    def bond_strength_scale(self) -> np.ndarray:
+        """s_b per bond (M,): the stored factors, or ones when the sample has none [-]."""
+        return np.ones(self.n_bonds) if self.strength_scale is None else self.strength_scale
+
+    def reference_orientation(self) -> np.ndarray:
+        """(N, 4) reference quaternions (w, x, y, z): the stored ones, or the identity."""
+        if self.orientation is not None:
+            return self.orientation
+        q = np.zeros((self.n_particles, 4))
+        q[:, 0] = 1.0
+        return q
+
+
+QUATERNION_TOL = 1e-6  # accepted | |q| − 1 | of a stored orientation (float32 writers stay valid)
 
 
 def _fail(msg: str):
@@ -140,7 +173,7 @@ def validate(s: Sample) -> None:
         _fail(f"attribute 'length' must be positive and finite, got {s.length.tolist()}")
     if s.mean_radius is None:
         _fail(f"a {pos.shape[1]}D sample must give its mean radius (mean_radius)")
-    for name in ("thickness", "de_density", "mean_radius"):
+    for name in (("thickness",) if pos.shape[1] == 2 else ()) + ("de_density", "mean_radius"):
         v = getattr(s, name)
         if not np.isfinite(v) or v <= 0:
             _fail(f"attribute '{name}' must be positive and finite, got {v!r}")
@@ -174,6 +207,32 @@ def validate(s: Sample) -> None:
             _fail("pores/center and pores/radius must have the same number of rows")
         if not (np.all(np.isfinite(pc)) and np.all(np.isfinite(pr)) and np.all(pr > 0)):
             _fail("pores/center and pores/radius must be finite with positive radii")
+    if s.orientation is not None:
+        q = s.orientation
+        if pos.shape[1] != 3:
+            _fail("particles/orientation (unit quaternions) is 3D only; a 2D sample has none")
+        if q.shape != (n, 4):
+            _fail(f"particles/orientation must have shape ({n}, 4) (w, x, y, z per particle), got {q.shape}")
+        if not np.all(np.isfinite(q)):
+            k = int(np.flatnonzero(~np.isfinite(q).all(1))[0])
+            _fail(f"particles/orientation holds non-finite values (first at particle {k})")
+        err = np.abs(np.linalg.norm(q, axis=1) - 1.0)
+        if np.any(err > QUATERNION_TOL):
+            k = int(np.argmax(err > QUATERNION_TOL))
+            _fail(f"particles/orientation must hold unit quaternions: {np.count_nonzero(err > QUATERNION_TOL)} "
+                  f"are not (first at particle {k}, norm {np.linalg.norm(q[k]):.9g})")
+    if s.strength_scale is not None:
+        sb = s.strength_scale
+        if sb.shape != (pairs.shape[0],):
+            _fail(f"bonds/strength_scale must have shape ({pairs.shape[0]},) (one per bond), got {sb.shape}")
+        if not np.all(np.isfinite(sb)):
+            _fail(f"bonds/strength_scale holds {np.count_nonzero(~np.isfinite(sb))} non-finite values "
+                  f"(first at bond {int(np.flatnonzero(~np.isfinite(sb))[0])})")
+        if np.any(sb < 0):
+            k = int(np.flatnonzero(sb < 0)[0])
+            _fail(f"bonds/strength_scale must be >= 0: {np.count_nonzero(sb < 0)} are negative "
+                  f"(first at bond {k}: {sb[k]:g})")
+
 
 
 AXES = "xyz"
@@ -205,6 +264,9 @@ def fingerprint(s: Sample) -> str:
     h = hashlib.sha1()
     for a in (s.position, s.radius, s.pairs):
         h.update(np.ascontiguousarray(a).tobytes())
+    if s.strength_scale is not None:  # pre-broken or weakened bonds change every result
+        h.update(b"strength_scale")
+        h.update(np.ascontiguousarray(s.strength_scale).tobytes())
     return h.hexdigest()
 
 
@@ -213,7 +275,15 @@ def bond_lengths(s: Sample) -> np.ndarray:
     return np.linalg.norm(s.position[s.pairs[:, 1]] - s.position[s.pairs[:, 0]], axis=1)
 
 
-def de_density_for(material_density: float, position, radius, length, thickness) -> float:
-    """ρ_DE = ρ V / V_DE_tot (eq. 9) for a dense sample [kg/m³]."""
-    v = float(thickness * np.prod(length)) if len(length) == 2 else float(np.prod(length))
+def de_density_for(material_density: float, position, radius, length, thickness=None) -> float:
+    """ρ_DE = ρ V / V_DE_tot (eq. 9) for a dense sample [kg/m³].
+
+    V = t L_x L_y in 2D (thickness t required), L_x L_y L_z in 3D (thickness ignored).
+    """
+    if len(length) == 2:
+        if thickness is None:
+            raise SampleError("a 2D sample needs its thickness to define its volume t L_x L_y")
+        v = float(thickness * np.prod(length))
+    else:
+        v = float(np.prod(length))
     return float(material_density * v / (4.0 / 3.0 * np.pi * np.sum(np.asarray(radius) ** 3)))

@@ -1,4 +1,4 @@
-"""Carve circular pores into a dense sample (longchamp2025 §4.2).
+"""Carve circular (2D) or spherical (3D) pores into a dense sample (longchamp2025 §4.2).
 
 Populations are carved in order: pores of radius R_k are placed at random (uniform
 centres; with `allow_open=False` the whole pore lies inside the box) and rejected when
@@ -8,9 +8,14 @@ centre lies inside it, with their bonds. The void fraction is eq. 11,
 
     f = 1 − ρ_p / ρ,   ρ_p = ρ_DE · V_DE_tot(porous) / V,
 
-ρ_DE and V = t L_x L_y being those of the dense sample (kept in the porous Sample). At
+ρ_DE and V (t L_x L_y in 2D, L_x L_y L_z in 3D) being those of the dense sample (kept in
+the porous Sample). At
 the end, DEs left without a bond, and any bonded island cut off from the main body, are
 removed. Pores must be at least 5 mean DE diameters wide (the study's rule).
+
+The default populations are the study's 2D ones (Table 3, a 1 µm box); a 3D sample must be
+given its own (the study's 3D pores came from a tomography image, not from populations).
+Per-bond strength factors and reference orientations follow the DEs and bonds kept.
 
 With `periodic=True` (a cell from `dense(..., periodic=True)`) distances are minimum-image:
 a pore crossing the box edge carves both sides, so `replicate` tiles whole pores.
@@ -30,8 +35,11 @@ STUDY_POPULATIONS = ((0.075e-6, 0.055), (0.025e-6, 0.10))  # (R_p [m], f target 
 
 
 def _check(sample, populations):
-    if sample.dim != 2:
-        raise SampleError("carve_pores supports 2D samples only")
+    if populations is None:
+        if sample.dim != 2:
+            raise SampleError("a 3D sample needs its pore populations: the default ones "
+                              "(STUDY_POPULATIONS) are the study's 2D pores; pass populations=((R, f), ...)")
+        populations = STUDY_POPULATIONS
     if sample.material_density is None:
         raise SampleError("the sample has no material_density: the void fraction (eq. 11) is undefined")
     pops = [(float(R), float(f)) for R, f in populations]
@@ -54,17 +62,18 @@ def _check(sample, populations):
     return pops
 
 
-def carve_pores_with_report(sample: Sample, populations=STUDY_POPULATIONS, allow_open=True, seed=0,
+def carve_pores_with_report(sample: Sample, populations=None, allow_open=True, seed=0,
                             periodic=False, max_tries=20000):
     """Porous sample and a report (pores per population, void fraction, removed DEs).
 
-    populations: sequence of (pore radius [m], void fraction target [-]); allow_open:
+    populations: sequence of (pore radius [m], void fraction target [-]) (None: the study's
+    2D STUDY_POPULATIONS; a 3D sample must give them); allow_open:
     pores may cut the box edge; periodic: minimum-image distances (periodic cell);
     max_tries: rejected placements before giving up on a pore.
     """
     pops = _check(sample, populations)
     rng = np.random.default_rng(seed)
-    L, x, r = sample.length, sample.position, sample.radius
+    L, x, r, dim = sample.length, sample.position, sample.radius, sample.dim
     vol = sample.de_volume
     v_full = sample.volume * sample.material_density / sample.de_density  # V_DE_tot of the dense sample
     tree = cKDTree(np.mod(x, L), boxsize=L) if periodic else cKDTree(x)
@@ -77,8 +86,8 @@ def carve_pores_with_report(sample: Sample, populations=STUDY_POPULATIONS, allow
         placed = 0
         while 1.0 - v_alive / v_full < target:
             for _ in range(max_tries):
-                lo, hi = (np.zeros(2), L) if allow_open else (np.full(2, R), L - R)
-                c = lo + rng.uniform(0.0, 1.0, 2) * (hi - lo)
+                lo, hi = (np.zeros(dim), L) if allow_open else (np.full(dim, R), L - R)
+                c = lo + rng.uniform(0.0, 1.0, dim) * (hi - lo)
                 if not centers:
                     break
                 d = np.asarray(centers) - c
@@ -110,11 +119,14 @@ def carve_pores_with_report(sample: Sample, populations=STUDY_POPULATIONS, allow
     keep = alive & (label == np.argmax(sizes))
     remap = np.full(n, -1)
     remap[keep] = np.arange(keep.sum())
-    pairs = sample.pairs[keep[sample.pairs[:, 0]] & keep[sample.pairs[:, 1]]]
+    kept_bonds = keep[sample.pairs[:, 0]] & keep[sample.pairs[:, 1]]
+    pairs = sample.pairs[kept_bonds]
     out = Sample(position=x[keep], radius=r[keep], pairs=remap[pairs], length=L,
                  thickness=sample.thickness, de_density=sample.de_density,
-                 material_density=sample.material_density,
-                 pore_center=np.asarray(centers).reshape(-1, 2), pore_radius=np.asarray(radii))
+                 material_density=sample.material_density, mean_radius=sample.mean_radius,
+                 pore_center=np.asarray(centers).reshape(-1, dim), pore_radius=np.asarray(radii),
+                 orientation=None if sample.orientation is None else sample.orientation[keep],
+                 strength_scale=None if sample.strength_scale is None else sample.strength_scale[kept_bonds])
     report = dict(n_particles=out.n_particles, n_bonds=out.n_bonds, bonds_per_de=out.bonds_per_de(),
                   void_fraction=out.void_fraction(), density=out.density, n_pores=counts,
                   pore_radii=[R for R, _ in pops], removed_in_pores=n_in_pores,
@@ -122,7 +134,7 @@ def carve_pores_with_report(sample: Sample, populations=STUDY_POPULATIONS, allow
     return out, report
 
 
-def carve_pores(sample: Sample, populations=STUDY_POPULATIONS, allow_open=True, seed=0,
+def carve_pores(sample: Sample, populations=None, allow_open=True, seed=0,
                 periodic=False) -> Sample:
     """Porous sample carved from `sample` (see `carve_pores_with_report`)."""
     return carve_pores_with_report(sample, populations, allow_open, seed, periodic)[0]

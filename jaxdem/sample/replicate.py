@@ -1,6 +1,6 @@
-"""Tile a sample cell into an nx × ny block bonded across the joins.
+"""Tile a sample cell into an nx × ny (× nz in 3D) block bonded across the joins.
 
-The copies are placed at offsets (a L_x, b L_y), with L the cell's box (`length`). Every
+The copies are placed at offsets (a L_x, b L_y[, c L_z]), with L the cell's box (`length`). Every
 bond of the cell is copied, and the joins are bonded by the cell's own distance rule:
 a pair (i, j) from two different copies is bonded when q_ij = d_ij / (r_i + r_j) ≤ q*,
 q* being the largest q over the cell's bonds (`bond_ratio`): the rule `dense` used to bond
@@ -52,37 +52,51 @@ def seam_pairs(position, radius, q_star, box, cell=None):
     return p[np.lexsort((p[:, 1], p[:, 0]))]
 
 
-def replicate(sample: Sample, nx: int, ny: int = 1) -> Sample:
-    """nx × ny copies of `sample`, bonded across the joins by the cell's distance rule.
+def replicate(sample: Sample, nx: int, ny: int = 1, nz: int = 1) -> Sample:
+    """nx × ny (× nz, 3D) copies of `sample`, bonded across the joins by the cell's distance rule.
 
-    Positions, radii, bonds and pores are tiled at offsets (a L_x, b L_y) [m]; thickness,
-    ρ_DE and ρ are kept, so density and void fraction are those of the cell.
+    Positions, radii, bonds, pores, orientations and strength factors are tiled at offsets
+    (a L_x, b L_y[, c L_z]) [m] (join bonds get s_b = 1); thickness, ρ_DE, ρ and r̄ are kept,
+    so density and void fraction are those of the cell.
     """
-    if sample.dim != 2:
-        raise SampleError("replicate supports 2D samples only")
-    for name, v in (("nx", nx), ("ny", ny)):
-        if int(v) != v or int(v) < 1:
+    for name, v in (("nx", nx), ("ny", ny), ("nz", nz)):
+        try:
+            ok = int(v) == v and int(v) >= 1
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
             raise SampleError(f"{name} must be a positive integer, got {v!r}")
-    nx, ny = int(nx), int(ny)
+    nx, ny, nz = int(nx), int(ny), int(nz)
+    dim = sample.dim
+    if dim == 2 and nz != 1:
+        raise SampleError(f"nz = {nz}: a 2D sample has no z axis to tile along (nz must be 1)")
+    counts = [nx, ny] if dim == 2 else [nx, ny, nz]
     n, L = sample.n_particles, sample.length
     ext = sample.extent()
     if np.any(ext > L * 1.5):
         raise SampleError(f"the sample extends over {ext.tolist()} m, well beyond its box "
                           f"{L.tolist()} m: copies would overlap")
-    a, b = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    offsets = np.stack([a.ravel(), b.ravel()], axis=1) * L  # (nx ny, 2) [m]
-    pos = (sample.position[None] + offsets[:, None]).reshape(-1, 2)
+    grid = np.meshgrid(*[np.arange(c) for c in counts], indexing="ij")
+    offsets = np.stack([g.ravel() for g in grid], axis=1) * L  # (copies, dim) [m]
+    pos = (sample.position[None] + offsets[:, None]).reshape(-1, dim)
     rad = np.tile(sample.radius, len(offsets))
     base = np.arange(len(offsets))[:, None, None] * n
     pairs = (sample.pairs[None] + base).reshape(-1, 2)
+    scale = None if sample.strength_scale is None else np.tile(sample.strength_scale, len(offsets))
     if len(offsets) > 1:
         cell = np.repeat(np.arange(len(offsets)), n)
-        pairs = np.concatenate([pairs, seam_pairs(pos, rad, bond_ratio(sample), None, cell)])
-        pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+        seam = seam_pairs(pos, rad, bond_ratio(sample), None, cell)
+        pairs = np.concatenate([pairs, seam])
+        order = np.lexsort((pairs[:, 1], pairs[:, 0]))
+        pairs = pairs[order]
+        if scale is not None:
+            scale = np.concatenate([scale, np.ones(len(seam))])[order]
     pc = pr = None
     if sample.pore_center is not None:
-        pc = (sample.pore_center[None] + offsets[:, None]).reshape(-1, 2)
+        pc = (sample.pore_center[None] + offsets[:, None]).reshape(-1, dim)
         pr = np.tile(sample.pore_radius, len(offsets))
-    return Sample(position=pos, radius=rad, pairs=pairs, length=L * [nx, ny],
+    orient = None if sample.orientation is None else np.tile(sample.orientation, (len(offsets), 1))
+    return Sample(position=pos, radius=rad, pairs=pairs, length=L * counts,
                   thickness=sample.thickness, de_density=sample.de_density,
-                  material_density=sample.material_density, pore_center=pc, pore_radius=pr)
+                  material_density=sample.material_density, pore_center=pc, pore_radius=pr,
+                  mean_radius=sample.mean_radius, orientation=orient, strength_scale=scale)
