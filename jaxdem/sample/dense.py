@@ -34,13 +34,39 @@ DX_MAX = 0.1  # largest FIRE step of one disk [r̄]
 FTOL = 1e-4  # FIRE stops when the rms force < FTOL [k r̄]; contact forces are ~1e-2
 
 
-def _phi_guess(z: float) -> float:
+# Packing fraction φ against the mean contact number z over all DEs (rattlers included) of
+# our FIRE protocol (s = 0.125). 2D: φ = φ_c + ((z − z_c)/a)², (φ_c, z_c, a) below. 3D:
+# φ = φ_6 + (z − 6)/(dz/dφ), (φ_6, dz/dφ) below: linear within the seed scatter over
+# z = 5.6–7 (24 packings of 2 000 spheres, rms 1.3e-3; bench/phi_spheres.py).
+PHI_FIT = {2: (0.8479, 3.85, 4.8), 3: (0.6295, 35.4)}
+CONTACTS = {2: 4.5, 3: 6.0}  # default target mean contact number at packing [-]
+BONDS_PER_DE = {2: 6.1, 3: 6.2}  # default target 2M/N [-]
+CONTACT_RANGE = {2: (4.0, 5.5), 3: (5.5, 7.5)}  # jammed random packings
+BONDS_MAX = {2: 9.0, 3: 14.0}
+MIN_BOX = {2: 20.0, 3: 12.0}  # smallest box side [r̄]: 10 (2D) / 6 (3D) mean diameters
+
+
+def _phi_guess(z: float, dim: int = 2) -> float:
     """Packing fraction giving mean contact number z (fit of our FIRE protocol, s = 0.125)."""
-    return 0.8479 + ((z - 3.85) / 4.8) ** 2
+    if dim == 3:
+        phi6, slope = PHI_FIT[3]
+        return phi6 + (z - 6.0) / slope
+    phi_c, z_c, a = PHI_FIT[dim]
+    return phi_c + ((z - z_c) / a) ** 2
 
 
-def _dz_dphi(z: float) -> float:
-    return 4.8**2 / (2.0 * max(z - 3.85, 0.3))
+def _dz_dphi(z: float, dim: int = 2) -> float:
+    if dim == 3:
+        return PHI_FIT[3][1]
+    _, z_c, a = PHI_FIT[dim]
+    return a**2 / (2.0 * max(z - z_c, 0.3))
+
+
+def _fraction(r, box):
+    """Packing fraction Σπr²/(L_x L_y) (2D) or Σ(4/3)πr³/(L_x L_y L_z) (3D), overlaps counted."""
+    if len(box) == 2:
+        return np.pi * (r**2).sum() / box.prod()
+    return 4.0 / 3.0 * np.pi * (r**3).sum() / box.prod()
 
 
 @jax.jit
@@ -93,11 +119,11 @@ def _bucket(n: int, q: int) -> int:
 
 def relax(x, r, box, max_steps=5000, ftol=FTOL):
     """Minimise the soft-contact energy in a periodic box (reduced units) → (x, steps, frms)."""
-    n = x.shape[0]
+    n, dim = x.shape
     npad = _bucket(n, 512)  # padded disks have r = 0 and no pairs: shapes change rarely
-    xs = np.zeros((npad, 2)); xs[:n] = x
+    xs = np.zeros((npad, dim)); xs[:n] = x
     rs = np.zeros(npad); rs[:n] = r
-    v = jnp.zeros((npad, 2)); dt, alpha, npos = 0.1, 0.1, 0
+    v = jnp.zeros((npad, dim)); dt, alpha, npos = 0.1, 0.1, 0
     steps, frms, cutoff = 0, np.inf, 2.0 * r.max() + SKIN
     while steps < max_steps and frms >= ftol:
         xs[:n] = np.mod(xs[:n], box)
@@ -132,14 +158,14 @@ def neighbour_pairs(x, r, cutoff_ratio, box=None):
 
 
 def contact_stats(x, r, box):
-    """Mean contact number with and without rattlers (< 3 contacts, removed iteratively)."""
+    """Mean contact number with and without rattlers (< dim + 1 contacts, removed iteratively)."""
     p, _ = neighbour_pairs(x, r, 1.0, box)
     n = len(r)
     alive = np.ones(n, bool)
     while True:
         ok = alive[p[:, 0]] & alive[p[:, 1]]
         deg = np.bincount(p[ok].ravel(), minlength=n)
-        drop = alive & (deg < 3)
+        drop = alive & (deg < x.shape[1] + 1)
         if not drop.any():
             break
         alive &= ~drop
@@ -150,7 +176,7 @@ def _insert_pairs(x, r, u, box, k, rng, r_scale):
     """Add k antithetic pairs of disks at the emptiest of many random candidate points."""
     uu = rng.uniform(-1.0, 1.0, k)
     new_u = np.concatenate([uu, -uu])
-    cand = rng.uniform(0.0, 1.0, (40 * len(new_u), 2)) * box
+    cand = rng.uniform(0.0, 1.0, (40 * len(new_u), len(box))) * box
     dist, idx = cKDTree(x, boxsize=box).query(cand, k=4)
     clearance = (dist - r[idx]).min(1)
     chosen = []
@@ -192,49 +218,67 @@ def _bond(x, r, box, target, periodic):
 
 
 def _check(length, mean_radius, radius_spread, contacts, bonds_per_de, density):
-    length = np.broadcast_to(np.asarray(length, np.float64), (2,)).copy()
+    """Validated (length, contacts, bonds_per_de): a scalar or 2 lengths make a 2D sample,
+    3 lengths a 3D one; None targets take the dimension's defaults."""
+    length = np.atleast_1d(np.asarray(length, np.float64))
+    if length.ndim != 1 or length.size not in (1, 2, 3):
+        raise SampleError(f"length takes 1 (square), 2 (L_x, L_y) or 3 (L_x, L_y, L_z) values, got "
+                          f"{length.size}")
+    length = np.broadcast_to(length, (2,)).copy() if length.size == 1 else length.copy()
+    dim = length.size
+    contacts = CONTACTS[dim] if contacts is None else float(contacts)
+    bonds_per_de = BONDS_PER_DE[dim] if bonds_per_de is None else float(bonds_per_de)
     if not np.all(np.isfinite(length)) or np.any(length <= 0):
         raise SampleError(f"length must be positive, got {length.tolist()} m")
     if not np.isfinite(mean_radius) or mean_radius <= 0:
         raise SampleError(f"mean_radius must be positive, got {mean_radius!r} m")
-    if np.any(length < 20 * mean_radius):
-        raise SampleError(f"the box {length.tolist()} m must be at least 10 mean DE diameters "
-                          f"({20 * mean_radius:g} m) wide")
+    if np.any(length < MIN_BOX[dim] * mean_radius):
+        raise SampleError(f"the box {length.tolist()} m must be at least {MIN_BOX[dim] / 2:g} mean DE "
+                          f"diameters ({MIN_BOX[dim] * mean_radius:g} m) wide")
     if not 0.0 <= radius_spread <= 0.5:
         raise SampleError(f"radius_spread must be within [0, 0.5], got {radius_spread!r}")
-    if not 4.0 <= contacts <= 5.5:
-        raise SampleError(f"contacts must be within [4, 5.5] for a jammed random packing, got {contacts!r}")
-    if not contacts <= bonds_per_de <= 9.0:
-        raise SampleError(f"bonds_per_de must be within [contacts={contacts}, 9] (bonds are grown "
-                          f"from the contacts), got {bonds_per_de!r}")
+    lo, hi = CONTACT_RANGE[dim]
+    if not lo <= contacts <= hi:
+        raise SampleError(f"contacts must be within [{lo:g}, {hi:g}] for a jammed random packing in "
+                          f"{dim}D, got {contacts!r}")
+    if not contacts <= bonds_per_de <= BONDS_MAX[dim]:
+        raise SampleError(f"bonds_per_de must be within [contacts={contacts}, {BONDS_MAX[dim]:g}] (bonds are "
+                          f"grown from the contacts), got {bonds_per_de!r}")
     if not np.isfinite(density) or density <= 0:
         raise SampleError(f"density must be positive, got {density!r} kg/m³")
-    return length
+    return length, contacts, bonds_per_de
 
 
-def dense_with_report(length, mean_radius, radius_spread=0.125, contacts=4.5, bonds_per_de=6.1,
+def dense_with_report(length, mean_radius, radius_spread=0.125, contacts=None, bonds_per_de=None,
                       seed=0, density=defaults.DENSITY, periodic=False, tol=0.02, max_rounds=8):
-    """Dense random bonded packing and a report of its statistics.
+    """Dense random bonded packing (disks in 2D, spheres in 3D) and a report of its statistics.
 
-    length: box side(s) L_x, L_y [m] (scalar: square); mean_radius: r̄ [m]; radius_spread:
-    s, radii uniform in r̄ (1 ± s) [-]; contacts: target mean contact number [-];
-    bonds_per_de: target 2M/N [-]; seed: RNG seed; density: ρ of the dense material
+    length: box side(s) [m]: L (square, 2D), (L_x, L_y) (2D) or (L_x, L_y, L_z) (3D);
+    mean_radius: r̄ [m]; radius_spread: s, radii uniform in r̄ (1 ± s) [-]; contacts: target
+    mean contact number [-] (None: 4.5 in 2D, 6.0 in 3D); bonds_per_de: target 2M/N [-]
+    (None: 6.1 in 2D, 6.2 in 3D); seed: RNG seed; density: ρ of the dense material
     [kg/m³]; periodic: bond rule and unbonded-DE removal over the periodic material (the
     cell's bonds across its own boundary are left out of `pairs`, `replicate` restores
     them), else over the open cell; tol: accepted |z − contacts| [-].
     Returns (Sample, dict) with packing_fraction, contacts, contacts_no_rattlers,
     rattlers, bonds_per_de, bond_ratio (q*), removed_unbonded, n_particles, rounds, steps.
     """
-    length = _check(length, mean_radius, radius_spread, contacts, bonds_per_de, density)
+    length, contacts, bonds_per_de = _check(length, mean_radius, radius_spread, contacts, bonds_per_de,
+                                            density)
+    dim = length.size
     rng = np.random.default_rng(seed)
     box = length / mean_radius  # reduced units: r̄ = 1
-    r2 = 1.0 + radius_spread**2 / 3.0  # <r²>/r̄² of the uniform distribution
-    n = int(round(_phi_guess(contacts) * box.prod() / (np.pi * r2)))
+    if dim == 2:
+        r2 = 1.0 + radius_spread**2 / 3.0  # <r²>/r̄² of the uniform distribution
+        n = int(round(_phi_guess(contacts) * box.prod() / (np.pi * r2)))
+    else:
+        r3 = 1.0 + radius_spread**2  # <r³>/r̄³ of the uniform distribution
+        n = int(round(_phi_guess(contacts, 3) * box.prod() / (4.0 / 3.0 * np.pi * r3)))
     half = rng.uniform(-1.0, 1.0, n // 2)
     u = np.concatenate([half, -half, np.zeros(n % 2)])
     u = u[rng.permutation(n)]
     r = 1.0 + radius_spread * u
-    x = rng.uniform(0.0, 1.0, (n, 2)) * box
+    x = rng.uniform(0.0, 1.0, (n, dim)) * box
     x, steps, _ = relax(x, r, box)
     best = None
     for rounds in range(1, max_rounds + 1):
@@ -243,8 +287,8 @@ def dense_with_report(length, mean_radius, radius_spread=0.125, contacts=4.5, bo
             best = (z, z_nr, rattlers, x, r, u)
         if abs(z - contacts) <= tol:
             break
-        phi = np.pi * (r**2).sum() / box.prod()
-        k = int(round(0.5 * (contacts - z) / _dz_dphi(z) * len(r) / phi))
+        phi = _fraction(r, box)
+        k = int(round(0.5 * (contacts - z) / _dz_dphi(z, dim) * len(r) / phi))
         if k == 0:
             break
         if k > 0:
@@ -256,9 +300,13 @@ def dense_with_report(length, mean_radius, radius_spread=0.125, contacts=4.5, bo
     z, z_nr, rattlers, x, r, u = best
     if abs(z - contacts) > 0.05:
         raise SampleError(f"packing reached {z:.3f} contacts per DE, not {contacts} ± 0.05")
-    phi = float(np.pi * (r**2).sum() / box.prod())
-    # spatial order (rows of 4 r̄, then x): neighbours close in memory for the engine
-    o = np.lexsort((x[:, 0], np.floor(x[:, 1] / 4.0)))
+    phi = float(_fraction(r, box))
+    # spatial order (rows of 4 r̄, then x; in 3D layers of 4 r̄ in z, rows in y, then x):
+    # neighbours close in memory for the engine
+    if dim == 2:
+        o = np.lexsort((x[:, 0], np.floor(x[:, 1] / 4.0)))
+    else:
+        o = np.lexsort((x[:, 0], np.floor(x[:, 1] / 4.0), np.floor(x[:, 2] / 4.0)))
     x, r = x[o], r[o]
     pairs, q_star, bonded = _bond(x, r, box, bonds_per_de, periodic)
     keep = np.flatnonzero(bonded)
@@ -270,19 +318,21 @@ def dense_with_report(length, mean_radius, radius_spread=0.125, contacts=4.5, bo
         pairs = pairs[np.all(np.abs(d) < 0.5 * box, axis=1)]
     pos = np.minimum(x[keep] * mean_radius, np.nextafter(length, 0))
     rad = r[keep] * mean_radius
-    t = 2.0 * mean_radius
+    t = 2.0 * mean_radius if dim == 2 else None
     sample = Sample(position=pos, radius=rad, pairs=pairs, length=length, thickness=t,
-                    de_density=de_density_for(density, pos, rad, length, t), material_density=density)
+                    de_density=de_density_for(density, pos, rad, length, t), material_density=density,
+                    mean_radius=None if dim == 2 else float(mean_radius))
     report = dict(n_particles=sample.n_particles, n_bonds=sample.n_bonds,
                   bonds_per_de=2.0 * n_periodic_bonds / len(keep), cell_bonds_per_de=sample.bonds_per_de(),
                   contacts=float(z), contacts_no_rattlers=float(z_nr), rattlers=rattlers,
                   packing_fraction=phi, bond_ratio=q_star, removed_unbonded=int(len(r) - len(keep)),
                   mean_radius_error=float(rad.mean() / mean_radius - 1.0), periodic=bool(periodic),
-                  rounds=rounds, fire_steps=int(steps), seed=int(seed))
+                  rounds=rounds, fire_steps=int(steps), seed=int(seed), dim=int(dim),
+                  target_contacts=float(contacts), target_bonds_per_de=float(bonds_per_de))
     return sample, report
 
 
-def dense(length, mean_radius, radius_spread=0.125, contacts=4.5, bonds_per_de=6.1, seed=0,
+def dense(length, mean_radius, radius_spread=0.125, contacts=None, bonds_per_de=None, seed=0,
           density=defaults.DENSITY, periodic=False) -> Sample:
     """Dense random bonded packing (see `dense_with_report` for the arguments) [SI units]."""
     return dense_with_report(length, mean_radius, radius_spread, contacts, bonds_per_de, seed,
