@@ -6,6 +6,10 @@ with the study's populations scaled to the box (kept ≥ 5 DE diameters wide). P
 row per N and the command that reproduces the table.
 
     python bench/generate.py [--max-n 100000] [--seed 0] [--periodic]
+    python bench/generate.py --dim 3 [--max-n 20000]   # spheres in a cube, ~2 000 and ~20 000
+
+In 3D the cube side is sized from φ ≈ 0.63 (6 contacts) and one population of spherical
+pores of radius 5.05 r̄ (the smallest the 5-diameter rule allows) is carved to f = 10 %.
 """
 
 import argparse
@@ -21,6 +25,12 @@ from jaxdem.sample.pores import carve_pores_with_report
 
 MEAN_RADIUS = 3.3e-9  # [m]
 SIZES = (1_000, 5_000, 26_000, 100_000)
+SIZES_3D = (2_000, 20_000, 92_000)
+
+
+def cube_for(n: int, phi: float = 0.63, spread: float = 0.125) -> float:
+    """Cube side holding about n spheres at packing fraction phi [m]."""
+    return (n * 4.0 / 3.0 * math.pi * MEAN_RADIUS**3 * (1 + spread**2) / phi) ** (1 / 3)
 
 
 def box_for(n: int, phi: float = 0.866, spread: float = 0.125) -> float:
@@ -40,21 +50,27 @@ def main(argv=None) -> int:
     ap.add_argument("--max-n", type=int, default=100_000, help="largest target N to run")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--periodic", action="store_true")
+    ap.add_argument("--dim", type=int, default=2, choices=(2, 3))
     args = ap.parse_args(argv)
     print(f"# {platform.processor() or platform.machine()}, {jax.device_count()} JAX device(s) "
           f"({jax.default_backend()}), python {platform.python_version()}, jax {jax.__version__}")
-    dense_with_report(box_for(300), MEAN_RADIUS, seed=args.seed)  # compile the FIRE kernel once
+    three = args.dim == 3
+    if three:  # compile the FIRE kernel once
+        dense_with_report([cube_for(500)] * 3, MEAN_RADIUS, seed=args.seed)
+    else:
+        dense_with_report(box_for(300), MEAN_RADIUS, seed=args.seed)
     hdr = (f"{'N target':>8} {'N':>7} {'L [µm]':>7} {'t_dense [s]':>11} {'contacts':>8} {'no ratt.':>8} "
            f"{'phi':>6} {'bonds/DE':>8} {'steps':>6} {'rounds':>6} {'t_pores [s]':>11} {'N porous':>8} {'f [%]':>6}")
     print(hdr)
-    for n in SIZES:
+    for n in SIZES_3D if three else SIZES:
         if n > args.max_n:
             continue
-        L = box_for(n)
+        L = cube_for(n) if three else box_for(n)
         t0 = time.perf_counter()
-        s, rep = dense_with_report(L, MEAN_RADIUS, seed=args.seed, periodic=args.periodic)
+        s, rep = dense_with_report([L] * 3 if three else L, MEAN_RADIUS, seed=args.seed, periodic=args.periodic)
         t1 = time.perf_counter()
-        p, _ = carve_pores_with_report(s, pores_for(L), seed=args.seed, periodic=args.periodic)
+        pops = ((5.05 * MEAN_RADIUS, 0.10),) if three else pores_for(L)
+        p, _ = carve_pores_with_report(s, pops, seed=args.seed, periodic=args.periodic)
         t2 = time.perf_counter()
         print(f"{n:>8} {s.n_particles:>7} {L * 1e6:>7.3f} {t1 - t0:>11.2f} {rep['contacts']:>8.3f} "
               f"{rep['contacts_no_rattlers']:>8.3f} {rep['packing_fraction']:>6.4f} {rep['bonds_per_de']:>8.3f} "

@@ -1,4 +1,4 @@
-"""Regenerate the embedded default samples jaxdem/data/dense.h5 and jaxdem/data/porous.h5.
+"""Regenerate the embedded default samples jaxdem/data/dense.h5, porous.h5 and dense3d.h5.
 
 A small dense random sample (box 0.3 µm, r̄ = 3.3 nm as in the study, about 2 300 DE) and
 a porous one carved from it. The study's pores (0.075 µm then 0.025 µm in a 1 µm box) are
@@ -7,7 +7,14 @@ f = 5.5 %, then 0.0175 µm until f ≥ 10 %. Open (non-periodic) cells, bonded t
 per DE as they stand; the packing itself is periodic, so `replicate` still tiles them
 seamlessly. Deterministic: rerunning rewrites identical files.
 
-    python scripts/make_default_samples.py [--out-dir jaxdem/data]
+dense3d.h5: a small 3D dense random packing of spheres (box 60 × 60 × 72 nm, the long side
+along z, the 3D loading axis; r̄ = 3.3 nm; about 1 000 DE and 3 200 bonds: 6.0 contacts,
+6.2 bonds per DE, the 3D defaults), open cell, seed 0, for the 3D tensile tests.
+
+The 2D files in the repository are version-1 sample files (still read); regenerating them
+writes version 2 with bit-identical arrays. `--only dense3d` rewrites the 3D file alone:
+
+    python scripts/make_default_samples.py [--out-dir jaxdem/data] [--only dense porous dense3d]
 """
 
 import argparse
@@ -22,22 +29,37 @@ LENGTH = 0.3e-6  # box side [m]
 MEAN_RADIUS = 3.3e-9  # [m], the study's
 POPULATIONS = ((0.03e-6, 0.055), (0.0175e-6, 0.10))  # (pore radius [m], void fraction target)
 SEED = 0
+LENGTH_3D = (60e-9, 60e-9, 72e-9)  # box of dense3d.h5 [m]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out-dir", default=str(Path(__file__).resolve().parents[1] / "jaxdem" / "data"))
+    ap.add_argument("--only", nargs="+", choices=("dense", "porous", "dense3d"),
+                    default=["dense", "porous", "dense3d"], help="which files to write (default: all)")
     args = ap.parse_args(argv)
     out = Path(args.out_dir)
-    d, rep = dense_with_report(LENGTH, MEAN_RADIUS, seed=SEED)
-    p, prep = carve_pores_with_report(d, POPULATIONS, seed=SEED)
-    write_sample(d, out / "dense.h5")
-    write_sample(p, out / "porous.h5")
-    print(f"dense: {d.n_particles} DE, {d.n_bonds} bonds ({d.bonds_per_de():.3f}/DE), contacts "
-          f"{rep['contacts']:.3f}, packing fraction {rep['packing_fraction']:.4f} -> {out / 'dense.h5'}")
-    print(f"porous: {p.n_particles} DE, {p.n_bonds} bonds, f = {100 * p.void_fraction():.2f} %, "
-          f"pores {prep['n_pores']} -> {out / 'porous.h5'}")
-    print(json.dumps({"dense": rep, "porous": prep}))
+    reports = {}
+    if {"dense", "porous"} & set(args.only):
+        d, rep = dense_with_report(LENGTH, MEAN_RADIUS, seed=SEED)
+        p, prep = carve_pores_with_report(d, POPULATIONS, seed=SEED)
+        if "dense" in args.only:
+            write_sample(d, out / "dense.h5")
+            print(f"dense: {d.n_particles} DE, {d.n_bonds} bonds ({d.bonds_per_de():.3f}/DE), contacts "
+                  f"{rep['contacts']:.3f}, packing fraction {rep['packing_fraction']:.4f} -> {out / 'dense.h5'}")
+            reports["dense"] = rep
+        if "porous" in args.only:
+            write_sample(p, out / "porous.h5")
+            print(f"porous: {p.n_particles} DE, {p.n_bonds} bonds, f = {100 * p.void_fraction():.2f} %, "
+                  f"pores {prep['n_pores']} -> {out / 'porous.h5'}")
+            reports["porous"] = prep
+    if "dense3d" in args.only:
+        d3, rep3 = dense_with_report(LENGTH_3D, MEAN_RADIUS, seed=SEED)
+        write_sample(d3, out / "dense3d.h5")
+        print(f"dense3d: {d3.n_particles} DE, {d3.n_bonds} bonds ({d3.bonds_per_de():.3f}/DE), contacts "
+              f"{rep3['contacts']:.3f}, packing fraction {rep3['packing_fraction']:.4f} -> {out / 'dense3d.h5'}")
+        reports["dense3d"] = rep3
+    print(json.dumps(reports))
     return 0
 
 
