@@ -15,15 +15,15 @@ import json
 from jaxdem import defaults
 from jaxdem.io import read_sample, write_sample
 from jaxdem.sample.base import Sample
-from jaxdem.sample.dense import dense_with_report
-from jaxdem.sample.pores import STUDY_POPULATIONS, carve_pores_with_report
+from jaxdem.sample.dense import BONDS_PER_DE, CONTACTS, dense_with_report
+from jaxdem.sample.pores import carve_pores_with_report
 from jaxdem.sample.replicate import replicate
 from jaxdem.viz.sample import plot_sample
 
 
 def summary(sample: Sample) -> dict:
     """Plain-number description of a sample (JSON-ready)."""
-    return dict(n_particles=sample.n_particles, n_bonds=sample.n_bonds,
+    return dict(dim=sample.dim, n_particles=sample.n_particles, n_bonds=sample.n_bonds,
                 bonds_per_de=sample.bonds_per_de(), void_fraction=sample.void_fraction(),
                 density=sample.density, de_density=sample.de_density, length=sample.length.tolist(),
                 mean_radius=sample.mean_radius,
@@ -47,9 +47,10 @@ def _finish(args, kind: str, sample: Sample, extra: dict) -> int:
 
 def _dense(args) -> int:
 
-    if len(args.length) not in (1, 2):
-        raise ValueError(f"--length takes one or two values (L or Lx Ly), got {len(args.length)}")
-    sample, report = dense_with_report(args.length if len(args.length) == 2 else args.length[0],
+    if len(args.length) not in (1, 2, 3):
+        raise ValueError(f"--length takes one, two or three values (L or Lx Ly: 2D; Lx Ly Lz: 3D), "
+                         f"got {len(args.length)}")
+    sample, report = dense_with_report(args.length if len(args.length) > 1 else args.length[0],
                                        args.mean_radius, args.radius_spread, args.contacts,
                                        args.bonds_per_de, args.seed, args.density, args.periodic)
     return _finish(args, "dense", sample, {k: v for k, v in report.items() if k not in ("n_particles", "n_bonds")})
@@ -66,7 +67,7 @@ def parse_pore(text: str) -> tuple[float, float]:
 
 def _porous(args) -> int:
 
-    pops = [parse_pore(p) for p in args.pore] if args.pore else STUDY_POPULATIONS
+    pops = [parse_pore(p) for p in args.pore] if args.pore else None  # None: the study's (2D only)
     sample, report = carve_pores_with_report(read_sample(args.dense), pops, allow_open=not args.closed,
                                              seed=args.seed, periodic=args.periodic)
     extra = {k: report[k] for k in ("pore_radii", "removed_in_pores", "removed_unbonded", "periodic", "seed")}
@@ -75,8 +76,8 @@ def _porous(args) -> int:
 
 def _replicate(args) -> int:
 
-    return _finish(args, "replicate", replicate(read_sample(args.cell), args.nx, args.ny),
-                   {"nx": args.nx, "ny": args.ny})
+    return _finish(args, "replicate", replicate(read_sample(args.cell), args.nx, args.ny, args.nz),
+                   {"nx": args.nx, "ny": args.ny, "nz": args.nz})
 
 
 def _common(p):
@@ -88,32 +89,39 @@ def add_generate_parser(subparsers) -> argparse.ArgumentParser:
     """Add `generate {dense,porous,replicate}` to an argparse subparsers object."""
     gen = subparsers.add_parser("generate", help="build sample files")
     sub = gen.add_subparsers(dest="generate_command", required=True)
-    d = sub.add_parser("dense", help="dense random bonded packing")
-    d.add_argument("--length", type=float, nargs="+", required=True, help="box side(s) L or Lx Ly [m]")
+    d = sub.add_parser("dense", help="dense random bonded packing (disks in 2D, spheres in 3D)")
+    d.add_argument("--length", type=float, nargs="+", required=True,
+                   help="box side(s) [m]: L or Lx Ly (2D), Lx Ly Lz (3D)")
     d.add_argument("--mean-radius", type=float, required=True, help="mean DE radius [m]")
-    d.add_argument("--radius-spread", type=float, default=0.125, help="radii uniform within ±spread·mean [-]")
-    d.add_argument("--contacts", type=float, default=4.5, help="target mean contact number [-]")
-    d.add_argument("--bonds-per-de", type=float, default=6.1, help="target bonds per DE 2M/N [-]")
+    d.add_argument("--radius-spread", type=float, default=0.125,
+                   help="radii uniform within ±spread·mean [-] (default 0.125)")
+    d.add_argument("--contacts", type=float, default=None,
+                   help=f"target mean contact number [-] (default {CONTACTS[2]:g} in 2D, {CONTACTS[3]:g} in 3D)")
+    d.add_argument("--bonds-per-de", type=float, default=None,
+                   help=f"target bonds per DE 2M/N [-] (default {BONDS_PER_DE[2]:g} in 2D, "
+                        f"{BONDS_PER_DE[3]:g} in 3D)")
     d.add_argument("--density", type=float, default=defaults.DENSITY,
                    help=f"density of the dense material [kg/m³] (default {defaults.DENSITY:g})")
     d.add_argument("--periodic", action="store_true", help="bond rule over the periodic cell (for replicate)")
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     _common(d)
     d.set_defaults(func=_dense)
     p = sub.add_parser("porous", help="carve pores into a dense sample")
     p.add_argument("dense", help="dense sample file")
     p.add_argument("--pore", action="append", metavar="R:F",
                    help="population: pore radius [m] and void fraction target [-], repeatable, in "
-                        "order (default: the study's 0.075e-6:0.055 then 0.025e-6:0.10)")
+                        "order (default, 2D only: the study's 0.075e-6:0.055 then 0.025e-6:0.10; a 3D "
+                        "sample needs --pore; pores are spheres in 3D)")
     p.add_argument("--closed", action="store_true", help="keep pores entirely inside the box")
     p.add_argument("--periodic", action="store_true", help="periodic cell: pores wrap around the box")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     _common(p)
     p.set_defaults(func=_porous)
-    r = sub.add_parser("replicate", help="tile a cell nx × ny, bonded across the joins")
+    r = sub.add_parser("replicate", help="tile a cell nx × ny (× nz in 3D), bonded across the joins")
     r.add_argument("cell", help="cell sample file")
-    r.add_argument("--nx", type=int, required=True)
-    r.add_argument("--ny", type=int, default=1)
+    r.add_argument("--nx", type=int, required=True, help="copies along x")
+    r.add_argument("--ny", type=int, default=1, help="copies along y (default 1)")
+    r.add_argument("--nz", type=int, default=1, help="copies along z, 3D only (default 1)")
     _common(r)
     r.set_defaults(func=_replicate)
     return gen
@@ -126,7 +134,8 @@ def _plot(args) -> int:
     import matplotlib.pyplot as plt
 
     sample = read_sample(args.sample)
-    ax = plot_sample(sample, beams=not args.no_beams)
+    ax = plot_sample(sample, beams=not args.no_beams, axis=args.axis, at=args.at, width=args.width,
+                     projection=args.projection)
     ax.get_figure().savefig(args.output, dpi=args.dpi, bbox_inches="tight")
     plt.close(ax.get_figure())
     print(f"plot: {sample.n_particles} DE, {sample.n_bonds} beams -> {args.output}")
@@ -140,5 +149,10 @@ def add_plot_sample_parser(plot_subparsers) -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="image file (png, pdf, svg)")
     p.add_argument("--dpi", type=int, default=200)
     p.add_argument("--no-beams", action="store_true")
+    p.add_argument("--axis", choices=("x", "y", "z"), default="z",
+                   help="3D: normal of the view (default z: the x-y plane)")
+    p.add_argument("--at", type=float, default=None, help="3D: slab centre along --axis [m] (default: middle)")
+    p.add_argument("--width", type=float, default=None, help="3D: slab width [m] (default 2 mean radii)")
+    p.add_argument("--projection", action="store_true", help="3D: project every DE and beam instead of a slab")
     p.set_defaults(func=_plot)
     return p

@@ -106,13 +106,15 @@ def read_sample(path) -> Sample:
         fmt = attr_str(a.get("format", ""))
         if fmt != SAMPLE_FORMAT:
             raise SampleError(f"{path}: attribute format is {fmt!r}, expected {SAMPLE_FORMAT!r}")
+        raw = a.get("version")
         try:
-            version = int(a.get("version", -1))
+            version = int(raw) if float(raw) == int(raw) else None
         except (TypeError, ValueError):
-            version = -1
+            version = None
         if version not in SAMPLE_VERSIONS_READ:
-            raise SampleError(f"{path}: unsupported sample version {a.get('version')!r} (this jaxdem reads "
-                              f"versions {', '.join(map(str, SAMPLE_VERSIONS_READ))})")
+            shown = "missing" if raw is None else (version if version is not None else repr(attr_str(raw)))
+            raise SampleError(f"{path}: unsupported sample version {shown} (this jaxdem reads versions "
+                              f"{', '.join(map(str, SAMPLE_VERSIONS_READ))})")
         for key in ("dim", "length", "de_density"):
             if key not in a:
                 raise SampleError(f"{path}: missing root attribute {key!r}")
