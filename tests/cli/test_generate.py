@@ -76,3 +76,34 @@ def test_bad_input_never_clobbers(dense_file, tmp_path, capsys):
     with pytest.raises(SampleError, match="no such file"):
         run(["generate", "replicate", str(tmp_path / "missing.h5"), "--nx", "2", "--out", str(out)], capsys)
     assert out.read_bytes() == b"precious"
+
+
+def test_generate_dense_3d_porous_replicate_and_plot(tmp_path, capsys):
+    d3 = tmp_path / "d3.h5"
+    rc, lines = run(["generate", "dense", "--length", "46e-9", "46e-9", "46e-9", "--mean-radius", "3.3e-9",
+                     "--periodic", "--out", str(d3), "--json"], capsys)
+    info = json.loads(lines[-1])
+    s = read_sample(d3)
+    assert rc == 0 and s.dim == 3 and info["dim"] == 3 and s.thickness is None
+    assert abs(info["contacts"] - 6.0) <= 0.05 and abs(info["bonds_per_de"] - 6.2) <= 0.05  # 3D defaults
+    out = tmp_path / "p3.h5"
+    with pytest.raises(SampleError, match="needs its pore populations"):
+        run(["generate", "porous", str(d3), "--out", str(out)], capsys)
+    assert not out.exists()
+    rc, lines = run(["generate", "porous", str(d3), "--pore", "16.7e-9:0.05", "--out", str(out), "--json"], capsys)
+    assert rc == 0 and read_sample(out).pore_center.shape[1] == 3
+    rep = tmp_path / "r3.h5"
+    rc, _ = run(["generate", "replicate", str(d3), "--nx", "1", "--nz", "2", "--out", str(rep)], capsys)
+    assert rc == 0 and read_sample(rep).n_particles == 2 * s.n_particles
+    for extra in ([], ["--axis", "x", "--at", "20e-9", "--width", "10e-9"], ["--projection"]):
+        png = tmp_path / "s3.png"
+        rc, _ = run(["plot", "sample", str(d3), "-o", str(png), "--dpi", "40", *extra], capsys)
+        assert rc == 0 and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_help_shows_3d_defaults(capsys):
+    with pytest.raises(SystemExit):
+        run(["generate", "dense", "--help"], capsys)
+    text = " ".join(capsys.readouterr().out.split())
+    assert "default 4.5 in 2D, 6 in 3D" in text and "default 6.1 in 2D, 6.2 in 3D" in text
+    assert "Lx Ly Lz (3D)" in text
