@@ -118,7 +118,7 @@ def test_strength_scale_follows_pores_and_replicas(packed):
     q = np.tile([1.0, 0.0, 0.0, 0.0], (s.n_particles, 1))
     t = type(s)(**{**s.__dict__, "strength_scale": sb, "orientation": q})
     p = carve_pores(t, ((5.05 * R, 0.05),), seed=2)
-    key = lambda x, pairs: {tuple(np.round(x[i] / R, 9)) + tuple(np.round(x[j] / R, 9)) for i, j in pairs}  # noqa
+    # each surviving bond keeps its factor: look it up by its two end positions
     ref = dict(zip(map(tuple, np.round(np.hstack([t.position[t.pairs[:, 0]], t.position[t.pairs[:, 1]]]) / R, 9)),
                    sb))
     got = np.hstack([p.position[p.pairs[:, 0]], p.position[p.pairs[:, 1]]]) / R
