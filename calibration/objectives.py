@@ -38,7 +38,7 @@ from jaxdem.engine.beam import equivalent_stress, section
 from jaxdem.engine.state import BeamParams
 from jaxdem.sample.base import Sample, faces
 from jaxdem.statics import linear as statics
-from jaxdem.tensile.loading import section_area
+from jaxdem.tensile.loading import check_axis, section_area
 from jaxdem.tensile.record import face_stresses
 from jaxdem.tensile.static import constraints
 
@@ -50,8 +50,9 @@ class StaticModel:
     conditions (docs/model.md §5). Host precomputation happens once here; `response` is pure JAX.
     """
 
-    def __init__(self, sample: Sample, axis: int = 0, poisson: float = defaults.BEAM_POISSON):
+    def __init__(self, sample: Sample, axis=None, poisson: float = defaults.BEAM_POISSON):
         self.sample = sample
+        axis = check_axis(sample, axis)  # None: x in 2D, z in 3D
         d = dims.of(sample.dim)
         k = d.DOFS
         rbar = sample.mean_radius
@@ -115,9 +116,10 @@ class StaticModel:
         ut = u[self._tr::nd]
         t_low, t_high = self._tr_faces
         ey = (jnp.mean(ut[np.flatnonzero(t_high)]) - jnp.mean(ut[np.flatnonzero(t_low)])) / self.width
-        N = jnp.sum(kq[:, nd:nd + dim] * jnp.asarray(self._e0), axis=1)
-        M = jnp.maximum(jnp.abs(kq[:, dim]), jnp.abs(kq[:, nd + dim]))  # the two end moments (2D)
-        s_eq = equivalent_stress(N, M, A, I, radius_ratio)  # σ_eq / E_B per unit strain
+        e0 = jnp.asarray(self._e0)
+        N = jnp.sum(kq[:, nd:nd + dim] * e0, axis=1)
+        M, T = dims.of(dim).linear_failure_loads(kq, e0)  # bending (both ends), torsion (3D)
+        s_eq = equivalent_stress(N, M, A, I, radius_ratio, T, None if T is None else 2.0 * I)  # σ_eq / E_B per unit strain
         return dict(young=young * ratio, poisson=-ey, strength_ratio=ratio / jnp.max(s_eq))
 
     def evaluate(self, young, radius_ratio) -> dict:

@@ -121,7 +121,7 @@ plt = plot_run.pyplot()
 for k in (0, len(runs) - 2):  # "low" and "high" rate, as Fig. 10
     snaps = runs[k]["snapshots"]
     fig, axes = plt.subplots(1, len(snaps), figsize=(3.6 * len(snaps), 3.6), squeeze=False)
-    vmax = max(float(np.nanpercentile(np.abs(s["virial_xx"]), 98)) for s in snaps)
+    vmax = max(float(np.nanpercentile(np.abs(io.axial_virial(s, 0)), 98)) for s in snaps)
     for s, a in zip(snaps, axes[0]):
         plot_run.field(POROUS, s, a, vmax=vmax)
     plot_run.save(fig, OUT / f"fig10_field_{RATES[k]:.0e}.png")

@@ -66,14 +66,15 @@ def main(argv=None) -> int:
             rows += [dict(strain_rate=r["rate_at_uts"] if job == "v0" else r["rate"], uts=r["uts"],
                           protocol=name) for r in rep.get(job, [])]
         plot_run.save(plot_run.uts_rate(rows, {"vh": rep["vh_fit"]}), figs / "repro_fig8_uts_rate.png")
+        from jaxdem import io
         from jaxdem.io import read_sample
         sample = read_sample(d / "porous_0.h5")
         plt = plot_run.pyplot()
         for k in (0, 2):  # 1e5 and 1e7, as Fig. 10
-            snaps = [s for s in runs[k]["snapshots"] if "virial_xx" in s]
+            snaps = [s for s in runs[k]["snapshots"] if "virial" in s or "virial_xx" in s]
             snaps = [snaps[i] for i in sorted({0, len(snaps) // 3, 2 * len(snaps) // 3, len(snaps) - 1})]
             fig, axes = plt.subplots(1, len(snaps), figsize=(3.4 * len(snaps), 3.4), squeeze=False)
-            vmax = max(float(np.nanpercentile(np.abs(s["virial_xx"]), 98)) for s in snaps)
+            vmax = max(float(np.nanpercentile(np.abs(io.axial_virial(s, 0)), 98)) for s in snaps)
             for s, a in zip(snaps, axes[0]):
                 plot_run.field(sample, s, a, vmax=vmax)
             plot_run.save(fig, figs / f"repro_fig10_{vh[k]['rate']:.0e}.png")

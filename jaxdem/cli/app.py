@@ -15,7 +15,7 @@ import calibration.cli
 from jaxdem import defaults
 from jaxdem.cli import export, generate, sweep
 from jaxdem.cli.common import (CLIError, add_beam_args, add_engine_args, beam_from_args, emit_json,
-                               load_sample)
+                               load_sample, sample_source)
 from jaxdem.engine.driver import NonFiniteError
 from jaxdem.engine.native import NativeUnavailable
 from jaxdem.io import files as io
@@ -63,7 +63,7 @@ def _tensile(args) -> int:
         axis=args.axis, backend=args.backend, reduction=args.reduction,
         snapshots=args.snapshots, progress=not args.quiet)
     s = res.scalars
-    sample_path = args.sample or defaults.sample_path("dense")
+    sample_path = sample_source(args.sample)
     if args.out:
         tensile.write_run_file(res, args.out, sample_path=sample_path,
                                sample_sha256=io.sha256(sample_path))
@@ -83,7 +83,8 @@ def _tensile(args) -> int:
 
 def _add_tensile(sub):
     p = sub.add_parser("tensile", help="dynamic uniaxial tensile test")
-    p.add_argument("sample", nargs="?", help="sample file (default: the embedded dense sample)")
+    p.add_argument("sample", nargs="?", help="sample file, or an embedded sample: dense, porous or dense3d "
+                   "(default dense)")
     p.add_argument("--out", metavar="RUN.h5", help="run file to write (atomically)")
     p.add_argument("--strain-rate", type=float, default=1e6, metavar="R",
                    help="strain rate ε̇ [1/s] (default 1e6)")
@@ -123,7 +124,8 @@ def _add_tensile(sub):
 
 def _add_static(sub):
     p = sub.add_parser("static", help="static linear tensile solve: macroscopic E and ν")
-    p.add_argument("sample", nargs="?", help="sample file (default: the embedded dense sample)")
+    p.add_argument("sample", nargs="?", help="sample file, or an embedded sample: dense, porous or dense3d "
+                   "(default dense)")
     add_beam_args(p, strength=False)
     p.add_argument("--axis", choices=("x", "y", "z"), default=None,
                    help="loading axis (default x in 2D, z in 3D)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -35,8 +36,19 @@ def emit_json(obj: dict) -> None:
     print(json.dumps({k: _jsonable(v) for k, v in obj.items()}))
 
 
+def sample_source(path) -> Path:
+    """The absolute path of a sample argument: a file, or an embedded sample by name
+    (`defaults.EMBEDDED`; none given: dense)."""
+    if not path:
+        return defaults.sample_path("dense")
+    if path in defaults.EMBEDDED and not Path(path).exists():
+        return defaults.sample_path(path)
+    return Path(path).resolve()
+
+
 def load_sample(path):
-    return io.read_sample(path if path else defaults.sample_path("dense"))
+    """The sample of a sample argument (`sample_source`)."""
+    return io.read_sample(sample_source(path))
 
 
 def add_beam_args(p, strength=True, poisson=True):

@@ -182,16 +182,17 @@ def _plot_sweep(args) -> int:
         if not src or not Path(src).exists():
             raise ValueError(f"the run's sample file {src!r} is not available")
         sample = io.read_sample(src)
-        snaps = [s for s in run["snapshots"] if "virial_xx" in s]
+        snaps = [s for s in run["snapshots"] if "virial" in s or "virial_xx" in s]
         if not snaps:
             raise ValueError("the run has no snapshot with a virial field")
         n = len(snaps) if args.snapshot is None else 1
         picks = snaps if args.snapshot is None else [snaps[args.snapshot]]
         plt = plot_run.pyplot()
         fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.2), squeeze=False)
-        vmax = max(float(np.nanpercentile(np.abs(s["virial_xx"]), 98)) for s in picks)
+        axis = "xyz".index(io.attr_str(run["attrs"].get("loading_axis", "x")))
+        vmax = max(float(np.nanpercentile(np.abs(io.axial_virial(s, axis)), 98)) for s in picks)
         for s, ax in zip(picks, axes[0]):
-            plot_run.field(sample, s, ax, vmax=vmax)
+            plot_run.field(sample, s, ax, vmax=vmax, axis=axis)
         plot_run.save(fig, args.output)
         print(f"{len(picks)} snapshot(s) -> {args.output}")
         return 0

@@ -394,6 +394,19 @@ def dof_mass(mass, inertia):
     return np.stack([mass] * 3 + [inertia] * 3, axis=1).ravel()
 
 
+def linear_failure_loads(loads, e0):
+    """(largest bending moment magnitude, torsion moment) of linear element loads (M, 12)
+    on [u_i, φ_i, u_j, φ_j] with reference chords e0 (M, 3): at small rotations the end
+    moments' components in the bond frame are the generalised moments ∂U/∂θ (the twist
+    parts of the two ends cancel in the frame's own rotation), so bending is the part
+    across e0 and torsion the part along it."""
+    m_i, m_j = loads[:, 3:6], loads[:, 9:12]
+    t = jnp.sum(m_j * e0, axis=1)
+    b_i = jnp.sum(jnp.cross(m_i, e0) ** 2, axis=1)
+    b_j = jnp.sum(jnp.cross(m_j, e0) ** 2, axis=1)
+    return jnp.sqrt(jnp.maximum(b_i, b_j)), t
+
+
 def rigid_dofs(axis: int) -> tuple:
     """Per-DE DOFs of the rigid modes that prescribing the `axis` translation of the two
     faces leaves free: the two transverse translations and the rotation about `axis`."""

@@ -229,6 +229,13 @@ def dof_mass(mass, inertia):
     return np.stack([mass, mass, inertia], axis=1).ravel()
 
 
+def linear_failure_loads(loads, e0):
+    """(largest bending moment magnitude, torsion moment) of linear element loads (M, 6)
+    on [u_i, θ_i, u_j, θ_j]: no torsion in 2D."""
+    del e0
+    return jnp.maximum(jnp.abs(loads[:, 2]), jnp.abs(loads[:, 5])), None
+
+
 def rigid_dofs(axis: int) -> tuple:
     """Per-DE DOFs of the rigid modes that prescribing the `axis` translation of the two
     faces leaves free: the other translation (the rotation moves the faces)."""

@@ -2,9 +2,11 @@
 output (imported on its own: it sits above `jaxdem.tensile`)."""
 
 from jaxdem.io.files import (HISTORY_KEYS, RUN_FORMAT, SAMPLE_FORMAT, SAMPLE_VERSION, VERSION, atomic_path,
+                             axial_virial, check_version, file_history_name,
                              attr_str, attr_value, open_h5, read_history, read_run, read_sample, read_snapshots,
                              sha256, write_history, write_run, write_sample, write_snapshots)
 
 __all__ = ["HISTORY_KEYS", "RUN_FORMAT", "SAMPLE_FORMAT", "SAMPLE_VERSION", "VERSION", "atomic_path",
+           "axial_virial", "check_version", "file_history_name",
            "attr_str", "attr_value", "open_h5", "read_history", "read_run", "read_sample", "read_snapshots", "sha256",
            "write_history", "write_run", "write_sample", "write_snapshots"]

@@ -10,12 +10,15 @@ the dense sample); readers treat both as optional (when absent r̄ = thickness/2
 mean of the radii in 3D). A version-1 file is read as it always was (2D files need their
 thickness; a 3D one's thickness, if any, is ignored).
 
-Run file: root attrs format="jaxdem-run", version=1, the run configuration (with
-`loading_axis`), the sample's SHA-256, results; datasets history/*, optional
-snapshots/NNNN/* (arrays as datasets, the scalars `time` and `step` as attributes of the
-group: `jaxdem.tensile.snapshots`). In memory the face stresses are
-`stress_min`/`stress_max`; in the file they are named after the loading axis,
-`stress_xmin`/`stress_xmax` (or `stress_ymin`...).
+Run file: root attrs format="jaxdem-run", version (written: 2; read: 1 or 2), the run
+configuration (with `loading_axis`: "x", "y" or "z"), the sample's SHA-256, results;
+datasets history/*, optional snapshots/NNNN/* (arrays as datasets, the scalars `time`
+and `step` as attributes of the group: `jaxdem.tensile.snapshots`). The face stresses are
+`stress_min`/`stress_max` (the faces at the low and high end of the loading axis); version
+1 files named them after the axis, `stress_xmin`/`stress_xmax` (or `stress_ymin`...), and
+are read with the new names. Snapshots of version 2 hold `virial` (N, dim, dim); version 1
+sweep files held `virial_xx` (N,), the component along the loading axis (`axial_virial`
+reads both).
 """
 
 from __future__ import annotations
@@ -34,7 +37,8 @@ from jaxdem.sample.base import Sample, SampleError
 
 SAMPLE_FORMAT = "jaxdem-sample"
 RUN_FORMAT = "jaxdem-run"
-VERSION = 1  # run files (and sweep files, which share their layout)
+VERSION = 2  # run files (and sweep files, which share their layout) written by this version
+VERSIONS_READ = (1, 2)  # run and sweep files this version reads
 SAMPLE_VERSION = 2  # sample files written by this version
 SAMPLE_VERSIONS_READ = (1, 2)  # sample files this version reads
 
@@ -43,9 +47,10 @@ HISTORY_KEYS = ("time", "strain", "strain_rate", "stress_min", "stress_max", "st
 FACE_KEYS = ("stress_min", "stress_max")
 
 
-def file_history_name(key: str, axis: str = "x") -> str:
-    """The dataset name of history `key` in a run file loaded along `axis`."""
-    return f"stress_{axis}{key[7:]}" if key in FACE_KEYS else key
+def file_history_name(key: str, axis: str = "x", version: int = VERSION) -> str:
+    """The dataset name of history `key` in a run file of `version` loaded along `axis`
+    (version 1 named the face stresses after the axis)."""
+    return f"stress_{axis}{key[7:]}" if key in FACE_KEYS and version == 1 else key
 
 
 def memory_history_name(name: str) -> str:
@@ -213,9 +218,29 @@ def attr_value(v):
 
 
 def write_history(group, history: dict, axis: str = "x") -> None:
-    """history/* datasets of a run (file or sweep group), named after the loading axis."""
+    """history/* datasets of a run (file or sweep group)."""
     for k, v in history.items():
         group.create_dataset(f"history/{file_history_name(k, axis)}", data=np.asarray(v))
+
+
+def check_version(path, version) -> int:
+    """The run or sweep file's version, refusing one this version cannot read."""
+    try:
+        v = int(version)
+    except (TypeError, ValueError):
+        raise ValueError(f"{path}: run file version {version!r} is not a number") from None
+    if v not in VERSIONS_READ:
+        raise ValueError(f"{path}: run file version {v} is not supported (this version reads "
+                         f"{', '.join(map(str, VERSIONS_READ))})")
+    return v
+
+
+def axial_virial(snapshot: dict, axis: int) -> np.ndarray:
+    """σ along the loading axis (N,) [Pa] of a snapshot: `virial[:, a, a]` (version 2) or
+    `virial_xx` (version 1 sweep files)."""
+    if "virial" in snapshot:
+        return np.asarray(snapshot["virial"])[:, axis, axis]
+    return np.asarray(snapshot["virial_xx"])
 
 
 def read_history(group) -> dict:
@@ -272,5 +297,6 @@ def read_run(path) -> tuple[dict, dict]:
         if attr_str(f.attrs.get("format", "")) != RUN_FORMAT:
             raise ValueError(f"{path}: not a {RUN_FORMAT} file")
         attrs = {k: (attr_str(v) if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        check_version(path, attrs.get("version", 1))
         hist = read_history(f)
     return attrs, hist

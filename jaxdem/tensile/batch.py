@@ -15,6 +15,7 @@ import dataclasses
 import time
 
 import jax.numpy as jnp
+import numpy as np
 
 from jaxdem import defaults
 from jaxdem.engine import batch as engine_batch, driver
@@ -103,13 +104,12 @@ def run(members: list[Member], *, breaking: bool = True, precision: str = "float
 
 def _pick_snapshots(records, n, t_uts, res: TensileResult, member: Member):
     """Up to `n` of a member's chunk-end records (`snapshots.pick`) as snapshots, each
-    with its virial σ along the loading axis (`virial_xx`)."""
-    a = member.axis
+    with its virial stress tensor (`virial`, (N, dim, dim))."""
     out = []
     for k in snaps.pick_indices([r["time"] for r in records], n, t_uts):
         r = records[k]
         st = dataclasses.replace(res.state, u=jnp.asarray(r["u"]), rot=jnp.asarray(r["rot"]),
                                  intact=jnp.asarray(r["intact"]))
         vir = analysis.virial_of_result(res, member.sample, st)
-        out.append(dict(snaps.to_snapshot(r, res.units), virial_xx=vir[:, a, a]))
+        out.append(dict(snaps.to_snapshot(r, res.units), virial=np.asarray(vir)))
     return out

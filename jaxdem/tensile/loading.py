@@ -72,7 +72,7 @@ def ramp_program(t, drive: Drive, units: Units):
     return boundary_motion(t, c(drive.v_max) / units.velocity, c(drive.ramp_time) / units.time)
 
 
-def make_boundary(sample: Sample, units: Units, *, axis="x", v_max: float = 0.0,
+def make_boundary(sample: Sample, units: Units, *, axis=None, v_max: float = 0.0,
                   ramp_time: float = 0.0, n_particles: int | None = None) -> Boundary:
     """The tensile test's `Boundary` for `sample` along `axis`, padded with free DEs to
     `n_particles` (batches). Refuses a sample too short along the axis."""

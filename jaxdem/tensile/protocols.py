@@ -67,7 +67,7 @@ def field_key(sample: Sample, beam: BeamParams, de_density: float, *,
               v_max0: float = PRELIMINARY_VELOCITY, tolerance: float = BALANCE_TOLERANCE,
               dt_fraction: float = defaults.DT_FRACTION, precision: str = "float64",
               max_transits: float = 40.0, ramp_time: float | None = None,
-              average: bool = False, axis="x") -> tuple:
+              average: bool = False, axis=None) -> tuple:
     """The cache key of `heterogeneous_field` for these arguments (its own defaults): the
     sample's fingerprint, the beam's E_B, ν_B, λ (not σ_B^f: the preliminary run breaks
     nothing), ρ_DE and the run's settings."""
@@ -92,7 +92,7 @@ def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
                         dt_fraction: float = defaults.DT_FRACTION,
                         precision: str = "float64", max_transits: float = 40.0,
                         ramp_time: float | None = None, average: bool = False,
-                        cache: bool = True, axis="x", backend: str = defaults.BACKEND) -> VelocityField:
+                        cache: bool = True, axis=None, backend: str = defaults.BACKEND) -> VelocityField:
     """VH field of `sample` from the study's preliminary run (see the module docstring).
 
     beam: beam parameters [SI]; de_density: ρ_DE [kg/m³]; v_max0: preliminary face
@@ -169,12 +169,13 @@ def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
 
 
 def quasistatic_field(sample: Sample, beam: BeamParams | None = None,
-                      static: statics.StaticResult | None = None, axis="x") -> VelocityField:
+                      static: statics.StaticResult | None = None, axis=None) -> VelocityField:
     """V_max × the static displacement field per unit face displacement (one solve).
 
-    The static solve pins one transverse translation to remove the rigid mode; a loaded
-    sample starting from rest has zero transverse momentum instead, so the mass-weighted
-    mean transverse velocity is removed (a rigid translation: it changes no stress).
+    The static solve pins one transverse translation to remove the rigid mode (in 3D two,
+    and the rotation about the axis); a loaded sample starting from rest has zero
+    transverse momentum instead, so the mass-weighted mean transverse velocity (and in 3D
+    the angular momentum about the axis) is removed (a rigid motion: it changes no stress).
     """
     if static is None:
         beam = BeamParams() if beam is None else beam
@@ -187,7 +188,17 @@ def quasistatic_field(sample: Sample, beam: BeamParams | None = None,
     for k in range(sample.dim):
         if k != a:
             velocity[:, k] -= np.sum(m * velocity[:, k]) / m.sum()
-    return VelocityField(velocity=velocity, spin=static.rotation / delta,
+    spin = static.rotation / delta
+    if sample.dim == 3:  # the solve also pins the rotation about the axis: zero its momentum
+        x = sample.position - np.sum(m[:, None] * sample.position, axis=0) / m.sum()
+        J = defaults.INERTIA_FACTOR * m * sample.radius**2
+        e = np.eye(3)[a]
+        arm = np.cross(e, x)  # velocity of a unit rigid spin about the axis
+        omega = (np.sum(m * np.sum(arm * velocity, axis=1)) + np.sum(J * spin[:, a])) / (
+            np.sum(m * np.sum(arm * arm, axis=1)) + J.sum())
+        velocity = velocity - omega * arm
+        spin = spin - omega * e
+    return VelocityField(velocity=velocity, spin=spin,
                          diagnostics=dict(balance=static.stress_min / static.stress_max))
 
 

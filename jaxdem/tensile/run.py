@@ -79,7 +79,7 @@ def initial_velocity(protocol: str, sample: Sample, units: Units, v_max: float,
                      static: statics.StaticResult, *, beam: BeamParams | None = None,
                      de_density: float | None = None,
                      dt_fraction: float = defaults.DT_FRACTION,
-                     precision: str = "float64", info: dict | None = None, axis="x",
+                     precision: str = "float64", info: dict | None = None, axis=None,
                      backend: str = defaults.BACKEND):
     """(v (N, dim), spin) of the protocol at t = 0, internal units.
 

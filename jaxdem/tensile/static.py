@@ -39,7 +39,7 @@ _CACHE: dict = {}
 
 def tensile(sample: Sample, young: float = defaults.BEAM_YOUNG,
             radius_ratio: float = defaults.BEAM_RADIUS_RATIO, strain: float = 1e-4,
-            K: sp.spmatrix | None = None, axis="x",
+            K: sp.spmatrix | None = None, axis=None,
             poisson: float = defaults.BEAM_POISSON) -> StaticResult:
     """Static uniaxial tension of `sample` along `axis`; pass `K` (the E_B = 1
     stiffness) to bypass the cache. poisson: ν_B (the torsion stiffness of 3D beams)."""
@@ -107,7 +107,7 @@ def _tensile_unit(sample: Sample, radius_ratio: float, strain: float, K, axis: i
 
 
 def moduli(sample: Sample, young: float = defaults.BEAM_YOUNG,
-           radius_ratio: float = defaults.BEAM_RADIUS_RATIO, axis="x",
+           radius_ratio: float = defaults.BEAM_RADIUS_RATIO, axis=None,
            poisson: float = defaults.BEAM_POISSON) -> StaticResult:
     """Macroscopic E [Pa] and ν of `sample` for beams of modulus `young`, ratio λ and
     Poisson ratio ν_B (3D torsion)."""

@@ -288,8 +288,7 @@ def write_run_group(g, r, row: dict) -> None:
     g.create_dataset("diagnostics/balance_ratio", data=analysis.balance_ratio(r.history))
     kept = list(r.snapshots)
     if not kept:  # the final state, as write_run_file stores it, with its virial
-        a = "xyz".index(r.config["loading_axis"])
-        kept = [dict(final_snapshot(r), virial_xx=analysis.virial_of_result(r, r.sample)[:, a, a])]
+        kept = [dict(final_snapshot(r), virial=np.asarray(analysis.virial_of_result(r, r.sample)))]
     io.write_snapshots(g, kept)
 
 
@@ -303,6 +302,7 @@ def read_sweep(path) -> dict:
         fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
         if fmt != SWEEP_FORMAT:
             raise ValueError(f"{path}: not a {SWEEP_FORMAT} file (format {fmt!r})")
+        io.check_version(path, f.attrs.get("version", 1))
         runs = []
         for name in sorted(f.get("runs", {})):
             g = f["runs"][name]

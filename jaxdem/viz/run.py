@@ -145,34 +145,56 @@ def collapse(rows: list[dict], fit=None, ax=None):
 
 
 def field(sample, snapshot: dict, ax=None, vmax: float | None = None, magnify: float = 0.0,
-          units: float = 1e-6, title: str | None = None):
-    """Virial σ_xx of each DE (colour) and the intact beams in black (Fig. 10).
+          units: float = 1e-6, title: str | None = None, axis: int = 0, at: float | None = None):
+    """Virial σ along the loading `axis` of each DE (colour) and the intact beams in black
+    (Fig. 10); broken beams of a 3D sample in red (its cracks).
 
-    snapshot: {"displacement" (N, 2) m, "bond_alive" (M,), "virial_xx" (N,) Pa, "time"};
-    magnify: displacement magnification (0: reference positions)."""
+    snapshot: {"displacement" (N, dim) m, "bond_alive" (M,), "virial" (N, dim, dim) Pa
+    (or "virial_xx" (N,) of version-1 files), "time"}; magnify: displacement
+    magnification (0: reference positions). A 3D sample is drawn as the slice 2 r̄ thick
+    through `at` (default the middle) normal to the next axis after `axis` (for tension
+    along z: the x–z plane, so the cracks across z show)."""
     from matplotlib.collections import EllipseCollection, LineCollection
+
+    from jaxdem.io.files import axial_virial
+    from jaxdem.viz.sample import AXES, CRACK_COLOR, _plane
     plt = pyplot()
+    x = sample.position + magnify * np.asarray(snapshot["displacement"])
+    alive = np.asarray(snapshot["bond_alive"], bool)
+    s = axial_virial(snapshot, axis) / MPA
+    show = np.ones(sample.n_particles, bool)
+    plane = [0, 1]
+    if sample.dim == 3:
+        plane, _, show, _ = _plane(sample, (axis + 1) % 3, at, None, False)
+    x = x[:, plane] / units
+    ext = sample.length[plane]
     if ax is None:
-        _, ax = plt.subplots(figsize=(6.5, 6.5 * sample.length[1] / sample.length[0]))
-    x = (sample.position + magnify * np.asarray(snapshot["displacement"])) / units
+        _, ax = plt.subplots(figsize=(6.5, 6.5 * ext[1] / ext[0]))
     d = 2 * sample.radius / units
-    s = np.asarray(snapshot["virial_xx"]) / MPA
     vmax = float(np.nanpercentile(np.abs(s), 98)) if vmax is None else vmax / MPA
-    coll = EllipseCollection(d, d, np.zeros_like(d), units="xy", offsets=x,
-                             offset_transform=ax.transData, cmap="coolwarm", edgecolors="none")
-    coll.set_array(s)
+    coll = EllipseCollection(d[show], d[show], np.zeros(int(show.sum())), units="xy",
+                             offsets=x[show], offset_transform=ax.transData, cmap="coolwarm",
+                             edgecolors="none")
+    coll.set_array(s[show])
     coll.set_clim(-vmax, vmax)
     ax.add_collection(coll)
-    alive = np.asarray(snapshot["bond_alive"], bool)
     width_pts = ax.get_figure().get_size_inches()[0] * 72
-    lw = max(0.03, 0.03 * float(np.mean(d)) / (sample.length[0] / units) * width_pts)
-    ax.add_collection(LineCollection(x[sample.pairs[alive]], colors="k", linewidths=lw))
-    ax.set_xlim(x[:, 0].min() - d.max(), x[:, 0].max() + d.max())
-    ax.set_ylim(x[:, 1].min() - d.max(), x[:, 1].max() + d.max())
+    lw = max(0.03, 0.03 * float(np.mean(d)) / (ext[0] / units) * width_pts)
+    both = show[sample.pairs].all(axis=1)
+    ax.add_collection(LineCollection(x[sample.pairs[alive & both]], colors="k", linewidths=lw))
+    if sample.dim == 3:
+        ax.add_collection(LineCollection(x[sample.pairs[~alive & both]], colors=CRACK_COLOR,
+                                         linewidths=2 * lw))
+        ax.set_xlabel(f"{AXES[plane[0]]} [µm]", fontsize=8)
+        ax.set_ylabel(f"{AXES[plane[1]]} [µm]", fontsize=8)
+    xs = x[show]
+    ax.set_xlim(xs[:, 0].min() - d.max(), xs[:, 0].max() + d.max())
+    ax.set_ylim(xs[:, 1].min() - d.max(), xs[:, 1].max() + d.max())
     ax.set_aspect("equal")
     ax.set_xticks([])
     ax.set_yticks([])
-    plt.colorbar(coll, ax=ax, shrink=0.7, label="virial σ_xx [MPa]")
+    label = "xyz"[axis] * 2
+    plt.colorbar(coll, ax=ax, shrink=0.7, label=f"virial σ_{label} [MPa]")
     if title is None and "time" in snapshot:
         title = f"t = {float(snapshot['time']) * 1e9:.3g} ns, broken {100 * (1 - alive.mean()):.2g} %"
     ax.set_title(title or "", fontsize=9)

@@ -122,17 +122,25 @@ def test_run_file_written_atomically_and_never_with_nan(tmp_path):
     assert attrs["format"] == "jaxdem-run" and attrs["uts"] == 1.0
     np.testing.assert_array_equal(hist["stress"], np.linspace(0, 1, 5))
     assert set(hist) == set(io.HISTORY_KEYS)  # in memory: stress_min / stress_max
-    with h5py.File(p, "r") as f:  # in the file: named after the loading axis (x by default)
-        assert {"stress_xmin", "stress_xmax"} <= set(f["history"])
-        assert "stress_min" not in f["history"]
+    with h5py.File(p, "r") as f:  # version 2: the same names in the file
+        assert f.attrs["version"] == 2 == io.VERSION
+        assert {"stress_min", "stress_max"} <= set(f["history"])
+        assert "stress_xmin" not in f["history"]
 
 
-def test_run_file_face_stresses_named_after_the_loading_axis(tmp_path):
-    p = io.write_run(tmp_path / "run.h5", {"uts": 1.0, "loading_axis": "y"}, _history())
-    with h5py.File(p, "r") as f:
+def test_version_1_run_files_are_read_with_the_new_names_and_newer_ones_refused(tmp_path):
+    p = tmp_path / "v1.h5"
+    with h5py.File(p, "w") as f:  # as version 1 wrote it: face stresses named after the axis
+        f.attrs.update(format="jaxdem-run", version=1, uts=1.0, loading_axis="y")
+        for k, v in _history().items():
+            f.create_dataset(f"history/{io.file_history_name(k, 'y', version=1)}", data=v)
         assert {"stress_ymin", "stress_ymax"} <= set(f["history"])
     _, hist = io.read_run(p)
     assert set(hist) == set(io.HISTORY_KEYS)
+    with h5py.File(p, "a") as f:
+        f.attrs["version"] = 3
+    with pytest.raises(ValueError, match="run file version 3 is not supported"):
+        io.read_run(p)
 
 
 def test_write_sample_refuses_overwrite_when_asked(tmp_path, lattice):

@@ -149,15 +149,15 @@ def test_old_run_file_without_velocities_or_times(tmp_path, lattice_file):
 
 
 def test_run_loaded_along_y(tmp_path, lattice_file):
-    """The face stresses of a y run are stress_ymin/stress_ymax in the file; the export
-    reads the history by its in-memory names and records the axis."""
+    """The face stresses of a y run are stress_min/stress_max in the file (version 2); the
+    export reads the history by its in-memory names and records the axis."""
     s = io.read_sample(lattice_file)
     snap = dict(time=2e-12, step=20, displacement=np.zeros((s.n_particles, 2)),
                 rotation=np.zeros(s.n_particles), bond_alive=np.ones(s.n_bonds, bool))
     run = io.write_run(tmp_path / "y.h5", dict(_attrs(lattice_file), loading_axis="y"),
                        _history(4e-12), [snap])
     with h5py.File(run, "r") as f:
-        assert "history/stress_ymax" in f
+        assert "history/stress_max" in f and f.attrs["loading_axis"] == "y"
     (out,) = vtkhdf.export(run)
     (st,) = read_vtkhdf(out)
     assert st["field"]["stress"] == pytest.approx(2e-12 * 1e15)
@@ -224,8 +224,8 @@ def test_sweep_vtk_one_file_per_run_with_the_stored_virial(tmp_path, lattice_fil
         assert len(steps) == len(run["snapshots"]) == 2
         for st, sn in zip(steps, run["snapshots"]):
             assert st["time"] == sn["time"]
-            np.testing.assert_allclose(st["point"]["virial_stress"][:, 0], sn["virial_xx"],
-                                       rtol=1e-10, atol=1e-12 * np.abs(sn["virial_xx"]).max())
+            np.testing.assert_allclose(st["point"]["virial_stress"][:, 0], sn["virial"][:, 0, 0],
+                                       rtol=1e-10, atol=1e-12 * np.abs(sn["virial"][:, 0, 0]).max())
             np.testing.assert_array_equal(st["point"]["velocity"][:, :2], sn["velocity"])
     (one,) = vtkhdf.export(out, out=tmp_path / "one.vtkhdf", run=1)
     assert one.name == "one.vtkhdf" and len(read_vtkhdf(one)) == 2

@@ -137,14 +137,14 @@ def test_loading_along_y_matches_the_static_solver_along_y(backend):
     assert r.config["v_max"] == pytest.approx(1e6 * LATTICE.extent()[1], rel=1e-12)
 
 
-def test_run_file_of_a_y_run_names_its_face_stresses_after_y(tmp_path):
+def test_run_file_of_a_y_run_records_its_axis(tmp_path):
     r = tensile_test(LATTICE, strain_rate=1e7, breaking=False, max_strain=1e-4, axis="y")
     path = tmp_path / "y.h5"
     write_run_file(r, path)
     with h5py.File(path, "r") as f:
         names = set(f["history"])
-        assert {"stress_ymin", "stress_ymax"} <= names
-        assert not names & {"stress_xmin", "stress_xmax", "stress_min", "stress_max"}
+        assert {"stress_min", "stress_max"} <= names  # the faces at the ends of the axis
+        assert not names & {"stress_xmin", "stress_xmax", "stress_ymin", "stress_ymax"}
     attrs, hist = io.read_run(path)
     assert attrs["loading_axis"] == "y"
     assert {"stress_min", "stress_max"} <= set(hist) and "stress_ymin" not in hist

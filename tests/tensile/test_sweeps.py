@@ -47,14 +47,14 @@ def test_sweep_members_equal_single_runs_and_files_hold_them(swept):
     assert set(io.HISTORY_KEYS) <= set(run0["history"])
     np.testing.assert_array_equal(run0["history"]["stress"], r.runs[0].history["stress"])
     snap = run0["snapshots"][0]
-    assert snap["virial_xx"].shape == (LAT.n_particles,) and snap["bond_alive"].dtype == bool
+    assert snap["virial"].shape == (LAT.n_particles, 2, 2) and snap["bond_alive"].dtype == bool
     assert run0["fragments"].sum() <= LAT.n_particles
     ratio = run0["balance_ratio"]  # σ_min/σ_max over time
     h = run0["history"]
     ok = h["stress_max"] != 0
     np.testing.assert_allclose(ratio[ok], h["stress_min"][ok] / h["stress_max"][ok])
-    with h5py.File(d / "s.h5", "r") as f:  # on file the face stresses are named after x
-        assert {"stress_xmin", "stress_xmax"} <= set(f["runs/0000/history"])
+    with h5py.File(d / "s.h5", "r") as f:  # version 2: the in-memory names on file too
+        assert {"stress_min", "stress_max"} <= set(f["runs/0000/history"])
     with open(d / "s.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 4 and list(rows[0]) == list(TABLE_KEYS)

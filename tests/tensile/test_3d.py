@@ -1,0 +1,106 @@
+"""The experiment layer in 3D: every protocol along every axis, the static solve, batches
+and sweeps, run files version 2, the CLI on the embedded 3D sample. Physics of the 3D law
+itself: tests/dims/test_three.py and tests/physics3d."""
+
+import dataclasses
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from jaxdem import defaults, io
+from jaxdem.cli.app import main
+from jaxdem.sample import cubic_lattice
+from jaxdem.tensile import protocols, static
+from jaxdem.tensile.run import tensile_test, write_run_file
+from jaxdem.tensile.sweeps import read_sweep, sweep
+
+BLOCK = cubic_lattice(4, 4, 6)  # 96 spheres, a simple cubic beam frame
+RATE = 1e8
+
+
+def test_default_axis_is_z_and_the_static_modulus_is_the_cubic_closed_form():
+    """Simple cubic, uniaxial stress along an axis: E = C11 = E_B A/a² with ν = 0, up to
+    the block's discreteness: the faces' centres are (n − 1) a apart over an extent n a, so
+    the static E of the block is E_B A/a² · n/(n − 1) (exact for a chain of beams)."""
+    r = static.tensile(BLOCK)
+    assert r.axis == 2
+    a = 2 * BLOCK.mean_radius
+    A = np.pi * (defaults.BEAM_RADIUS_RATIO * BLOCK.mean_radius) ** 2
+    for axis, n in (("x", 4), ("y", 4), ("z", 6)):
+        s = static.tensile(BLOCK, axis=axis)
+        assert s.young == pytest.approx(defaults.BEAM_YOUNG * A / a**2 * n / (n - 1), rel=1e-9)
+        assert abs(s.poisson) < 1e-9
+
+
+@pytest.mark.parametrize("protocol", ["static", "linear", "quasistatic", "heterogeneous"])
+def test_every_protocol_runs_along_z(protocol):
+    r = tensile_test(BLOCK, strain_rate=RATE, protocol=protocol, breaking=False, max_strain=2e-4,
+                     backend="jax")
+    assert r.config["loading_axis"] == "z"
+    h = r.history
+    assert np.all(np.isfinite(h["stress"])) and h["stress"][-1] > 0
+    assert r.state.rot.shape == (BLOCK.n_particles, 4) and r.state.omega.shape == (BLOCK.n_particles, 3)
+    np.testing.assert_allclose(np.linalg.norm(np.asarray(r.state.rot), axis=1), 1.0, atol=1e-12)
+    if protocol == "quasistatic":  # starts in equilibrium: the modulus is the static one
+        assert r.scalars["apparent_modulus"] == pytest.approx(r.scalars["static_young"], rel=0.02)
+
+
+def test_quasistatic_field_has_no_rigid_spin_about_the_axis():
+    f = protocols.quasistatic_field(BLOCK)
+    m = BLOCK.radius**3
+    x = BLOCK.position - np.average(BLOCK.position, axis=0, weights=m)
+    J = 0.4 * m * BLOCK.radius**2
+    L = np.sum(m * np.cross(x, f.velocity)[:, 2]) + np.sum(J * f.spin[:, 2])
+    scale = np.sum(m * np.linalg.norm(x, axis=1) * np.linalg.norm(f.velocity, axis=1))
+    assert abs(L) < 1e-12 * scale
+    for k in (0, 1):
+        assert abs(np.sum(m * f.velocity[:, k])) < 1e-12 * np.sum(m * np.abs(f.velocity[:, k]))
+
+
+def test_breaking_along_x_and_pre_cracked_bonds(tmp_path):
+    """s_b = 0 bonds are broken from t = 0 and stay broken; the run breaks bonds."""
+    scale = np.ones(BLOCK.n_bonds)
+    cut = np.flatnonzero(np.abs(BLOCK.position[BLOCK.pairs].mean(axis=1)[:, 0]
+                                - BLOCK.position[:, 0].mean()) < 0.5 * BLOCK.mean_radius)
+    scale[cut] = 0.0
+    cracked = dataclasses.replace(BLOCK, strength_scale=scale)
+    r = tensile_test(cracked, strain_rate=RATE, protocol="quasistatic", axis="x", max_strain=3e-3,
+                     backend="jax")
+    assert not np.asarray(r.state.intact)[scale == 0].any()
+    assert r.history["broken_ratio"][0] >= cut.size / BLOCK.n_bonds - 1e-12
+    path = tmp_path / "x.h5"
+    write_run_file(r, path)
+    attrs, hist = io.read_run(path)
+    assert attrs["version"] == 2 and attrs["loading_axis"] == "x"
+    with h5py.File(path, "r") as f:
+        assert {"stress_min", "stress_max"} <= set(f["history"])
+        rot = f["snapshots/0000/rotation"][...]
+    assert rot.shape == (BLOCK.n_particles, 4)
+
+
+def test_a_3d_sweep_batches_and_writes_full_virial_tensors(tmp_path):
+    out = tmp_path / "s.h5"
+    res = sweep([BLOCK], rates=[1e8, 3e8], protocol="quasistatic", out=out, max_strain=4e-3,
+                backend="jax")
+    assert len(res.runs) == 2 and all(r.config["loading_axis"] == "z" for r in res.runs)
+    data = read_sweep(out)
+    snap = data["runs"][0]["snapshots"][-1]
+    assert snap["virial"].shape == (BLOCK.n_particles, 3, 3)
+    assert np.all(np.isfinite(io.axial_virial(snap, 2)))
+
+
+def test_cli_tensile_on_the_embedded_3d_sample(tmp_path, capsys):
+    out = tmp_path / "r.h5"
+    rc = main(["tensile", "dense3d", "--strain-rate", "1e8", "--protocol", "linear",
+               "--max-steps", "40", "--backend", "jax", "--out", str(out), "--json", "--quiet"])
+    assert rc == 0
+    js = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert js["n_steps"] == 40
+    attrs, _ = io.read_run(out)
+    assert attrs["loading_axis"] == "z" and attrs["sample_file"] == str(defaults.sample_path("dense3d"))
+    rc = main(["static", "dense3d", "--axis", "x", "--json"])
+    assert rc == 0
+    st = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert st["young"] > 0 and 0 < st["poisson"] < 0.5
