@@ -230,7 +230,7 @@ def calibrate(sample: Sample, targets: Targets = Targets(), *, beam: BeamParams 
         raise CalibrationError(f"tolerance must lie in (0, 1), got {tol!r}")
     targets = check_targets(targets)
     tensile.check_beam(beam)
-    model = StaticModel(sample)
+    model = StaticModel(sample, poisson=float(beam.poisson))
     fit_lambda = targets.poisson is not None
     if fit_lambda:  # ν depends on λ only: refuse what no λ in range reaches
         lo, hi = (model.evaluate(1.0, lam)["poisson"] for lam in RADIUS_RATIO_RANGE)

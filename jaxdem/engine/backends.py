@@ -4,7 +4,8 @@
               reduction, differentiable.
     "native"  `jaxdem.engine.native.step`: the same step as one compiled CPU kernel (2D);
               derivatives through the JAX step; refuses what it does not implement.
-    "auto"    "native" where JAX runs on the CPU and the kernel builds, else "jax".
+    "auto"    "native" where JAX runs on the CPU, the kernel builds and implements the
+              dimension, else "jax".
 
 `resolve` turns a name into "jax" or "native" (the driver's `Config` calls it once);
 `step_fn`, `forces_fn` and `energy_fn` give the backend's functions, all with the JAX
@@ -18,11 +19,14 @@ from jaxdem.engine import forces, native, step
 BACKENDS = ("auto", "jax", "native")
 
 
-def resolve(backend: str) -> str:
+def resolve(backend: str, dim: int | None = None) -> str:
+    """"jax" or "native" for `backend`; dim: the samples' dimension where known ("auto" picks
+    the kernel only for a dimension it implements)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
     if backend == "auto":
-        return "native" if native.available() else "jax"
+        ok = native.available() and (dim is None or int(dim) in native.DIMS)
+        return "native" if ok else "jax"
     if backend == "native" and not native.available():
         raise native.NativeUnavailable(f"the native backend is not available: {native.build_error()}")
     return backend

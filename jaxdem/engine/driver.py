@@ -49,7 +49,8 @@ class Config:
     reduction: how the JAX step sums bond loads ("table" or "segment_sum"); energies:
     record the strain energy (one extra bond pass per record); precision: "float64" or
     "float32"; unroll: scan unroll; checkpoint: "none", "step" or "record" (reverse-mode
-    memory: `jax.checkpoint` on each step or on each record).
+    memory: `jax.checkpoint` on each step or on each record); dim: the samples'
+    dimension where known ("auto" then picks "native" only where the kernel implements it).
     """
 
     units: Units
@@ -62,9 +63,10 @@ class Config:
     precision: str = "float64"
     unroll: int = 1
     checkpoint: str = "none"
+    dim: int | None = None
 
     def __post_init__(self):
-        object.__setattr__(self, "backend", backends.resolve(self.backend))
+        object.__setattr__(self, "backend", backends.resolve(self.backend, self.dim))
         if self.precision not in DTYPES:
             raise ValueError(f"unknown precision {self.precision!r}; choose float64 or float32")
         forces.check_reduction(self.reduction)

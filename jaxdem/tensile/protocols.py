@@ -120,7 +120,7 @@ def heterogeneous_field(sample: Sample, beam: BeamParams, de_density: float, *,
     stride = max(1, int(transit / dt / 16))
     units = Units.for_sample(sample.mean_radius, sample.de_density)
     cfg = driver.Config(units=units, stride=stride, records=1, breaking=False,
-                        energies=False, precision=precision, backend=backend)
+                        energies=False, precision=precision, backend=backend, dim=sample.dim)
     geo = make_geometry(sample, units, cfg.dtype)
     params = Params(beam=beam, de_density=de_density, dt=dt)
     boundary = make_boundary(sample, units, axis=a, v_max=v_max0, ramp_time=ramp)

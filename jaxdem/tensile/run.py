@@ -281,7 +281,7 @@ def config_for(plans: list[Plan], *, breaking: bool, precision: str, backend: st
     return driver.Config(units=plans[0].units(), stride=stride,
                          records=int(records) if records else defaults.RECORDS_PER_CHUNK,
                          breaking=breaking, backend=backend, reduction=reduction,
-                         precision=precision, energies=energies)
+                         precision=precision, energies=energies, dim=plans[0].sample.dim)
 
 
 def tensile_test(sample: Sample, *, strain_rate: float = 1e6, protocol: str = "static",

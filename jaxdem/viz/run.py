@@ -153,7 +153,7 @@ def field(sample, snapshot: dict, ax=None, vmax: float | None = None, magnify: f
     (or "virial_xx" (N,) of version-1 files), "time"}; magnify: displacement
     magnification (0: reference positions). A 3D sample is drawn as the slice 2 r̄ thick
     through `at` (default the middle) normal to the next axis after `axis` (for tension
-    along z: the x–z plane, so the cracks across z show)."""
+    along z: normal to x, the y–z plane, so the cracks across z show)."""
     from matplotlib.collections import EllipseCollection, LineCollection
 
     from jaxdem.io.files import axial_virial

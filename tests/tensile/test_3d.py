@@ -104,3 +104,27 @@ def test_cli_tensile_on_the_embedded_3d_sample(tmp_path, capsys):
     assert rc == 0
     st = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert st["young"] > 0 and 0 < st["poisson"] < 0.5
+
+
+def test_float32_follows_float64_in_3d():
+    """Displacements and rotations are stored from the reference and the law works on
+    differences from it (docs/model.md §3, 3D), so float32 keeps the elastic signal: the
+    stress history of a slow elastic pull agrees with float64 to 1e-4 of its peak."""
+    kw = dict(strain_rate=RATE, protocol="quasistatic", breaking=False, max_strain=2e-4, backend="jax")
+    h64 = tensile_test(BLOCK, precision="float64", **kw).history
+    h32 = tensile_test(BLOCK, precision="float32", **kw).history
+    peak = np.abs(h64["stress"]).max()
+    assert np.abs(np.asarray(h32["stress"], float) - h64["stress"]).max() < 1e-4 * peak
+
+
+def test_3d_field_plot_is_a_slice_with_the_cracks(tmp_path):
+    from jaxdem.viz import run as plot_run
+    r = tensile_test(BLOCK, strain_rate=RATE, protocol="quasistatic", max_strain=3e-3, backend="jax",
+                     snapshots=2)  # the one nearest the UTS and the last
+    from jaxdem.tensile import analysis
+    snap = dict(r.snapshots[-1], virial=analysis.virial_of_result(r, BLOCK))
+    assert not snap["bond_alive"].all()  # something broke: the cracks are drawn
+    ax = plot_run.field(BLOCK, snap, axis=2)
+    assert ax.get_xlabel().startswith("y") and ax.get_ylabel().startswith("z")  # normal to x
+    plot_run.save(ax, tmp_path / "f.png")
+    assert (tmp_path / "f.png").stat().st_size > 0

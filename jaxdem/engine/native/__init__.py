@@ -155,7 +155,7 @@ COEF_FIELDS = frozenset({"inv_m", "inv_J", "mass", "inertia", "EA", "EI", "A", "
                          "strength", "dt", "k_axial", "k_bend",
                          "k_twist"})  # k_twist: torsion, 3D only (the 2D law has none)
 CONFIG_FIELDS = frozenset({"units", "stride", "records", "breaking", "backend", "reduction",
-                           "energies", "precision", "unroll", "checkpoint"})
+                           "energies", "precision", "unroll", "checkpoint", "dim"})
 BOUNDARY_FIELDS = frozenset({"fixed", "moving", "drive", "probe", "axis", "program", "record"})
 DIMS = (2,)
 
