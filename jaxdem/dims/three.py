@@ -383,6 +383,39 @@ def element_loads(q, d0, L0, EA, EI, GJ):
                      quat_mul(quat_exp(q[9:12]), one), EA / L0, GJ / L0, 2.0 * EI / L0)
 
 
+def element_stiffness(d0, L0, EA, EI, GJ):
+    """(M, 12, 12) element stiffness matrices at the reference (numpy, float64): the
+    Hessian of U with respect to [u_i, φ_i, u_j, φ_j], i.e. minus the Jacobian of
+    `element_loads` at 0 (the tests check that to round-off). At the reference the
+    linearised end rotations are those of the classical 3D Euler–Bernoulli element
+    (θ_k = C0ᵀ(φ_k − ψ), ψ the chord's rotation), so K is that element in the bond frame
+    C0, turned to the world frame: written out, not differentiated (jacfwd of the exact
+    law took ≈ 10 s to compile, and again for every bond count)."""
+    C0 = bond_frames(np.asarray(d0, np.float64))
+    L = np.asarray(L0, np.float64)
+    m = L.shape[0]
+    ka, kt = EA / L, GJ / L
+    b12, b6, b4, b2 = 12 * EI / L**3, 6 * EI / L**2, 4 * EI / L, 2 * EI / L
+    K = np.zeros((m, 12, 12))
+
+    def put(entries):
+        for (r, c), v in entries:
+            K[:, r, c] = v
+            K[:, c, r] = v
+    # local DOFs per end: 0–2 translation (e, a, b), 3–5 rotation (about e, a, b)
+    put([((0, 0), ka), ((6, 6), ka), ((0, 6), -ka), ((3, 3), kt), ((9, 9), kt), ((3, 9), -kt)])
+    # bending in the e–a plane: translation along a (1, 7) with rotation about b (5, 11)
+    put([((1, 1), b12), ((7, 7), b12), ((1, 7), -b12), ((1, 5), b6), ((1, 11), b6),
+         ((7, 5), -b6), ((7, 11), -b6), ((5, 5), b4), ((11, 11), b4), ((5, 11), b2)])
+    # bending in the e–b plane: translation along b (2, 8) with rotation about a (4, 10)
+    put([((2, 2), b12), ((8, 8), b12), ((2, 8), -b12), ((2, 4), -b6), ((2, 10), -b6),
+         ((8, 4), b6), ((8, 10), b6), ((4, 4), b4), ((10, 10), b4), ((4, 10), b2)])
+    T = np.zeros((m, 12, 12))
+    for k in range(4):
+        T[:, 3 * k:3 * k + 3, 3 * k:3 * k + 3] = np.swapaxes(C0, 1, 2)  # q_local = C0ᵀ q
+    return np.einsum("mra,mrs,msb->mab", T, K, T)
+
+
 def dof_scales(length: float):
     """(load scale, DOF scale) per element DOF for E = 1 and lengths in `length`."""
     L = length

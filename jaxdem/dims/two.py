@@ -217,6 +217,15 @@ def element_loads(q, d0, L0, EA, EI, GJ):
     return jnp.concatenate([-Fj, -Mi[None], Fj, -Mj[None]])
 
 
+@jax.jit
+def element_stiffness(d0, L0, EA, EI, GJ):
+    """(M, 6, 6) element stiffness matrices at the reference: minus the Jacobian (jacfwd)
+    of `element_loads` at zero end DOFs."""
+    k = jax.jacfwd(element_loads)
+    return -jax.vmap(k, in_axes=(None, 0, 0, None, None, None))(
+        jnp.zeros(2 * DOFS, d0.dtype), d0, L0, EA, EI, GJ)
+
+
 def dof_scales(length: float):
     """(load scale, DOF scale) per element DOF for E = 1 and lengths in `length`:
     loads scale as [E L², E L², E L³], DOFs as [L, L, 1]."""

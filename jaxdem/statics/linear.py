@@ -1,9 +1,10 @@
 """Linear statics of the beam lattice, linearised about its reference configuration.
 
-Each bond's element stiffness is minus the Jacobian (JAX, `jacfwd`) of its closed-form
-end loads (the dimension's `element_loads`) with respect to the end DOFs at zero
-displacement; the global K (DOF `DOFS·p + c`: [u_x, u_y, θ] per DE in 2D) is assembled
-sparse (scipy). `solve` imposes prescribed DOFs; `rigid_pins` removes the rigid modes
+Each bond's element stiffness (the dimension's `element_stiffness`) is minus the Jacobian
+of its end loads (`element_loads`) with respect to the end DOFs at zero displacement: in
+2D by `jacfwd`, in 3D the classical Euler–Bernoulli element in the bond frame, which the
+tests check against that Jacobian. The global K (DOF `DOFS·p + c`: [u_x, u_y, θ] per DE in
+2D, [u, φ] in 3D) is assembled sparse (scipy). `solve` imposes prescribed DOFs; `rigid_pins` removes the rigid modes
 left free by them; `max_frequency` is the lattice's largest angular frequency (the
 exact explicit stability limit is 2/ω_max). The static tensile test built on these is
 `jaxdem.tensile.static`. K is linear in E_B, so it is assembled for E_B = 1 and scaled.
@@ -11,9 +12,6 @@ exact explicit stability limit is 2/ω_max). The static tensile test built on th
 
 from __future__ import annotations
 
-import functools
-
-import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
@@ -25,18 +23,10 @@ from jaxdem.engine.beam import section
 from jaxdem.sample.base import Sample
 
 
-@functools.partial(jax.jit, static_argnames=("dim",))
-def _local(d0, L0, EA, EI, GJ, dim):
-    d = dims.of(dim)
-    k = jax.jacfwd(d.element_loads)
-    return -jax.vmap(k, in_axes=(None, 0, 0, None, None, None))(
-        jnp.zeros(2 * d.DOFS, d0.dtype), d0, L0, EA, EI, GJ)
-
-
 def local_stiffness(d0, L0, EA, EI, GJ=0.0):
     """(M, 2·DOFS, 2·DOFS) element stiffness matrices of bonds d0 (M, dim), L0 (M,);
-    GJ = G_B J_t, the torsion stiffness (3D)."""
-    return _local(d0, L0, EA, EI, GJ, dim=int(d0.shape[-1]))
+    GJ = G_B J_t, the torsion stiffness (3D). The dimension's `element_stiffness`."""
+    return dims.of(int(d0.shape[-1])).element_stiffness(d0, L0, EA, EI, GJ)
 
 
 def element_dofs(sample: Sample) -> np.ndarray:

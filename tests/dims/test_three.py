@@ -135,3 +135,17 @@ def test_drift_turns_by_dt_omega():
     for k in range(3):
         np.testing.assert_allclose(three.rotation_log(three.quat_matrix(q1[k])), 0.01 * w[k],
                                    rtol=1e-12)
+
+
+def test_element_stiffness_is_minus_the_jacobian_of_the_exact_loads():
+    """The written-out 3D element (the static solver's K) equals −∂(end loads)/∂q at the
+    reference, the loads being the autodiff gradient of U: to round-off, for oblique,
+    axis-aligned and tied chords."""
+    d0 = np.concatenate([RNG.normal(size=(6, 3)), [[2.0, 0, 0], [0, 0, 1.5], [1.0, 1.0, 0.0]]])
+    L0 = np.linalg.norm(d0, axis=1)
+    EA, EI, GJ = 0.7, 0.02, 0.013
+    K = three.element_stiffness(d0, L0, EA, EI, GJ)
+    jac = jax.jit(jax.vmap(jax.jacfwd(three.element_loads), in_axes=(None, 0, 0, None, None, None)))
+    ref = -np.asarray(jac(jnp.zeros(12), jnp.asarray(d0), jnp.asarray(L0), EA, EI, GJ))
+    np.testing.assert_allclose(K, ref, rtol=0, atol=1e-13 * np.abs(ref).max())
+    np.testing.assert_allclose(K, np.swapaxes(K, 1, 2), rtol=0, atol=1e-15 * np.abs(K).max())  # symmetric
