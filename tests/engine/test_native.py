@@ -280,21 +280,26 @@ def test_a_new_coefficient_field_is_refused():
 
 
 @pytest.mark.native
-def test_3d_geometry_and_other_refusals():
+def test_other_dimensions_and_other_refusals():
+    """3D is implemented (tests/engine/test_native3d.py) but needs k_twist; 4D, float16
+    and a prescribed axis beyond the dimension are refused."""
     geo, coef, cfg, b, st = _small()
     geo3 = dataclasses.replace(geo, x0=jnp.zeros((geo.n_particles, 3)),
                                d0=jnp.zeros((geo.n_bonds, 3)))
     assert geo3.dim == 3
-    with pytest.raises(native.NativeUnavailable, match="3D"):
-        native.check(geo3, coef, cfg, b)
-    st3 = dataclasses.replace(st, u=jnp.zeros((geo.n_particles, 3)))
-    with pytest.raises(native.NativeUnavailable, match="3D"):
-        native.step(st3, geo3, coef, b, cfg)
-    with pytest.raises(native.NativeUnavailable, match="3D"):
-        native.particle_forces(st3.u, st.rot, st.intact, geo3, coef, True)
+    with pytest.raises(native.NativeUnavailable, match="k_twist"):
+        native.check(geo3, coef, cfg, b)  # a 2D Coef has no torsion stiffness
+    geo4 = dataclasses.replace(geo, x0=jnp.zeros((geo.n_particles, 4)))
+    with pytest.raises(native.NativeUnavailable, match="4D"):
+        native.check(geo4, coef, cfg, b)
+    st4 = dataclasses.replace(st, u=jnp.zeros((geo.n_particles, 4)))
+    with pytest.raises(native.NativeUnavailable, match="4D"):
+        native.step(st4, geo4, coef, b, cfg)
+    with pytest.raises(native.NativeUnavailable, match="4D"):
+        native.particle_forces(st4.u, st.rot, st.intact, geo4, coef, True)
     with pytest.raises(native.NativeUnavailable, match="float16"):
         native.check(geo, coef, dtype=jnp.float16)
-    with pytest.raises(native.NativeUnavailable, match="axis 0 or 1"):
+    with pytest.raises(native.NativeUnavailable, match="axis of 0 … 1, not 2"):
         native.check(geo, coef, cfg, dataclasses.replace(b, axis=2))
 
 

@@ -47,13 +47,17 @@ from jaxdem.engine.boundary import Boundary
 
 SOURCE = Path(__file__).with_name("beam_kernel.cc")
 FLAGS = ("-O3", "-march=native", "-std=c++17", "-shared", "-fPIC", "-fno-math-errno",
-         "-ffp-contract=fast")
+         "-fno-trapping-math", "-ffp-contract=fast")
 _TARGETS = {jnp.dtype("float64"): "jaxdem_beam_forces_f64",
             jnp.dtype("float32"): "jaxdem_beam_forces_f32"}
 _STEP_TARGETS = {jnp.dtype("float64"): "jaxdem_verlet_step_f64",
                  jnp.dtype("float32"): "jaxdem_verlet_step_f32"}
 _ENERGY_TARGETS = {jnp.dtype("float64"): "jaxdem_bond_energy_f64",
                    jnp.dtype("float32"): "jaxdem_bond_energy_f32"}
+# the 3D handlers: same suffix, "3" after the name
+_TARGETS3, _STEP_TARGETS3, _ENERGY_TARGETS3 = (
+    {k: "3_f".join(v.rsplit("_f", 1)) for k, v in t.items()}
+    for t in (_TARGETS, _STEP_TARGETS, _ENERGY_TARGETS))
 _STATE: dict = {}
 
 
@@ -119,7 +123,8 @@ def _load() -> None:
         return
     try:
         lib = ctypes.cdll.LoadLibrary(str(_compile()))
-        for name in (*_TARGETS.values(), *_STEP_TARGETS.values(), *_ENERGY_TARGETS.values()):
+        for name in (*_TARGETS.values(), *_STEP_TARGETS.values(), *_ENERGY_TARGETS.values(),
+                     *_TARGETS3.values(), *_STEP_TARGETS3.values(), *_ENERGY_TARGETS3.values()):
             jax.ffi.register_ffi_target(name, jax.ffi.pycapsule(getattr(lib, name)),
                                         platform="cpu")
         _STATE["lib"] = lib
@@ -152,26 +157,25 @@ def _require():
 # implemented in beam_kernel.cc (and added here) before the native backend accepts it:
 # otherwise its forward pass would ignore what its derivatives (the JAX step) honour.
 COEF_FIELDS = frozenset({"inv_m", "inv_J", "mass", "inertia", "EA", "EI", "A", "I", "rb",
-                         "strength", "dt", "k_axial", "k_bend",
-                         "k_twist"})  # k_twist: torsion, 3D only (the 2D law has none)
+                         "strength", "dt", "k_axial", "k_bend", "k_twist"})  # k_twist: 3D only
 CONFIG_FIELDS = frozenset({"units", "stride", "records", "breaking", "backend", "reduction",
                            "energies", "precision", "unroll", "checkpoint"})
 BOUNDARY_FIELDS = frozenset({"fixed", "moving", "drive", "probe", "axis", "program", "record"})
-DIMS = (2,)
+GEOMETRY_FIELDS = frozenset({"x0", "radius", "i", "j", "d0", "L0", "table", "mean_radius",
+                             "volume_ratio", "frame", "strength_scale"})
+DIMS = (2, 3)
 
 
 def check(geo, coef=None, cfg=None, boundary=None, dtype=None) -> None:
     """Refuse (NativeUnavailable) what the kernel does not implement."""
     _require()
     if geo.dim not in DIMS:
-        raise NativeUnavailable(f"the native kernel implements 2D only, not {geo.dim}D; "
+        raise NativeUnavailable(f"the native kernel implements 2D and 3D, not {geo.dim}D; "
                                 'use backend="jax"')
-    if geo.strength_scale is not None:
-        raise NativeUnavailable("the native kernel does not implement per-bond strength "
-                                '(strength_scale); use backend="jax"')
     if dtype is not None and jnp.dtype(dtype) not in _TARGETS:
         raise NativeUnavailable(f"the native kernel takes float64 or float32, not {dtype}")
-    for obj, known, what in ((coef, COEF_FIELDS, "coefficient"), (cfg, CONFIG_FIELDS, "configuration"),
+    for obj, known, what in ((geo, GEOMETRY_FIELDS, "geometry"), (coef, COEF_FIELDS, "coefficient"),
+                             (cfg, CONFIG_FIELDS, "configuration"),
                              (boundary, BOUNDARY_FIELDS, "boundary")):
         if obj is None:
             continue
@@ -179,25 +183,72 @@ def check(geo, coef=None, cfg=None, boundary=None, dtype=None) -> None:
         if extra:
             raise NativeUnavailable(f"the native kernel does not implement the {what} field(s) "
                                     f"{', '.join(sorted(extra))}; use backend=\"jax\"")
-    if boundary is not None and boundary.axis not in (0, 1):
-        raise NativeUnavailable(f"the native kernel prescribes axis 0 or 1, not {boundary.axis}")
+    if geo.dim == 3 and coef is not None and getattr(coef, "k_twist", None) is None:
+        raise NativeUnavailable("a 3D run needs the torsion stiffness coef.k_twist")
+    if boundary is not None and boundary.axis not in range(geo.dim):
+        raise NativeUnavailable(f"the native kernel prescribes an axis of 0 … {geo.dim - 1}, "
+                                f"not {boundary.axis}")
 
 
-def _law_scalars(coef, dtype):
-    return [jnp.asarray(x, dtype) for x in (1.0 / coef.A, coef.rb / coef.I, coef.strength)]
+def _law_scalars(coef, dtype, dim=2):
+    """[1/A, R_B/I, σ_B^f] (and R_B/J_t in 3D, J_t = 2I), as jaxdem.engine.beam."""
+    xs = [1.0 / coef.A, coef.rb / coef.I, coef.strength]
+    if dim == 3:
+        xs.append(coef.rb / (2.0 * coef.I))
+    return [jnp.asarray(x, dtype) for x in xs]
+
+
+def _scale(geo, dtype):
+    """(strength_scale operand, scaled): the per-bond factor s_b, or a (1,) placeholder
+    when the geometry has none (all ones)."""
+    s = getattr(geo, "strength_scale", None)
+    if s is None:
+        return jnp.ones((1,), dtype), False
+    return jnp.asarray(s, dtype), True
+
+
+def _frame(geo, dtype):
+    """C0 (M, 3, 3) = [e0, a0, b0] as columns: geo.frame, else built as jaxdem.dims.three."""
+    fr = getattr(geo, "frame", None)
+    if fr is None:
+        from jaxdem.dims import three
+        fr = jax.vmap(three.reference_frame)(geo.d0)
+    return jnp.asarray(fr, dtype)
+
+
+def _bond_operands3(geo, coef, dtype):
+    c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
+    return (geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_twist),
+            c(coef.k_bend), _frame(geo, dtype))
+
+
+def _call3(u, rot, intact, geo, coef, breaking: bool):
+    dt = u.dtype
+    scalars = jnp.stack(_law_scalars(coef, dt, 3))
+    sscale, scaled = _scale(geo, dt)
+    n, m = rot.shape[0], geo.L0.shape[0]
+    vec = jax.ShapeDtypeStruct((n, 3), dt)
+    out = (vec, vec, jax.ShapeDtypeStruct((m,), jnp.bool_), jax.ShapeDtypeStruct((2 * m + 1, 6), dt))
+    call = jax.ffi.ffi_call(_TARGETS3[jnp.dtype(dt)], out, vmap_method="broadcast_all")
+    f, tau, new_intact, _ = call(u, rot, intact, *_bond_operands3(geo, coef, dt), sscale,
+                                 geo.table, scalars, breaking=bool(breaking), scaled=scaled)
+    return f, tau, new_intact
 
 
 def _call(u, rot, intact, geo, coef, breaking: bool):
+    if geo.dim == 3:
+        return _call3(u, rot, intact, geo, coef, breaking)
     dt = u.dtype
     scalars = jnp.stack(_law_scalars(coef, dt))
+    sscale, scaled = _scale(geo, dt)
     n, m = rot.shape[0], geo.L0.shape[0]
     out = (jax.ShapeDtypeStruct((n, 2), dt), jax.ShapeDtypeStruct((n,), dt),
            jax.ShapeDtypeStruct((m,), jnp.bool_), jax.ShapeDtypeStruct((2 * m + 1, 3), dt))
     call = jax.ffi.ffi_call(_TARGETS[jnp.dtype(dt)], out, vmap_method="broadcast_all")
     f, tau, new_intact, _ = call(u, rot, intact, geo.i, geo.j, geo.d0.astype(dt),
                                  geo.L0.astype(dt), coef.k_axial.astype(dt),
-                                 coef.k_bend.astype(dt), geo.table, scalars,
-                                 breaking=bool(breaking))
+                                 coef.k_bend.astype(dt), geo.table, sscale, scalars,
+                                 breaking=bool(breaking), scaled=scaled)
     return f, tau, new_intact
 
 
@@ -214,14 +265,38 @@ def _forces_jvp(breaking, primals, tangents):
 
 
 def particle_forces(u, rot, intact, geo, coef, breaking: bool, reduction: str = "table"):
-    """Beam force (N, 2) and moment (N,) on every DE, and the updated intact mask
+    """Beam force (N, dim) and moment ((N,) in 2D, (N, 3) in 3D) on every DE, and the updated intact mask
     (`jaxdem.engine.forces.particle_forces`'s signature; `reduction` is not used)."""
     del reduction
     check(geo, coef, dtype=u.dtype)
     return _forces(u, rot, intact, geo, coef, breaking)
 
 
+def _step_call3(state, geo, coef, boundary, cfg):
+    dt, dtype = coef.dt, state.u.dtype
+    t = (state.step + 1).astype(dt.dtype) * dt  # as jaxdem.engine.step
+    U, V = boundary.motion(t, cfg.units)
+    scalars = jnp.stack(_law_scalars(coef, dtype, 3) + [jnp.asarray(x, dtype) for x in (dt, U, V)])
+    sscale, scaled = _scale(geo, dtype)
+    n, m = state.rot.shape[0], geo.L0.shape[0]
+    vec = jax.ShapeDtypeStruct((n, 3), dtype)
+    out = (vec, jax.ShapeDtypeStruct((n, 4), dtype), vec, vec, vec, vec,
+           jax.ShapeDtypeStruct((m,), jnp.bool_), jax.ShapeDtypeStruct((2 * m + 1, 6), dtype))
+    call = jax.ffi.ffi_call(_STEP_TARGETS3[jnp.dtype(dtype)], out, vmap_method="broadcast_all",
+                            input_output_aliases={k: k for k in range(7)})
+    c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
+    u, rot, v, omega, f, tau, intact, _ = call(
+        state.u, state.rot, state.v, state.omega, state.f, state.tau, state.intact,
+        *_bond_operands3(geo, coef, dtype), sscale, geo.table, c(coef.inv_m), c(coef.inv_J),
+        boundary.fixed, boundary.moving, scalars,
+        breaking=bool(cfg.breaking), scaled=scaled, axis=int(boundary.axis))
+    return type(state)(u=u, rot=rot, v=v, omega=omega, f=f, tau=tau, intact=intact,
+                       step=state.step + 1)
+
+
 def _step_call(state, geo, coef, boundary, cfg):
+    if geo.dim == 3:
+        return _step_call3(state, geo, coef, boundary, cfg)
     dt, dtype = coef.dt, state.u.dtype
     t = (state.step + 1).astype(dt.dtype) * dt  # as jaxdem.engine.step
     U, V = boundary.motion(t, cfg.units)
@@ -236,11 +311,12 @@ def _step_call(state, geo, coef, boundary, cfg):
     call = jax.ffi.ffi_call(_STEP_TARGETS[jnp.dtype(dtype)], out, vmap_method="broadcast_all",
                             input_output_aliases={k: k for k in range(7)})
     c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
+    sscale, scaled = _scale(geo, dtype)
     u, rot, v, omega, f, tau, intact, _ = call(
         state.u, state.rot, state.v, state.omega, state.f, state.tau, state.intact,
         geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_bend), geo.table,
-        c(coef.inv_m), c(coef.inv_J), boundary.fixed, boundary.moving, scalars,
-        breaking=bool(cfg.breaking), axis=int(boundary.axis))
+        sscale, c(coef.inv_m), c(coef.inv_J), boundary.fixed, boundary.moving, scalars,
+        breaking=bool(cfg.breaking), scaled=scaled, axis=int(boundary.axis))
     return type(state)(u=u, rot=rot, v=v, omega=omega, f=f, tau=tau, intact=intact,
                        step=state.step + 1)
 
@@ -267,8 +343,12 @@ def step(state, geo, coef: Coef, boundary: Boundary, cfg):
 def _energy(u, rot, intact, geo, coef):
     dtype = u.dtype
     c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
-    call = jax.ffi.ffi_call(_ENERGY_TARGETS[jnp.dtype(dtype)],
-                            jax.ShapeDtypeStruct(geo.L0.shape, dtype), vmap_method="broadcast_all")
+    out = jax.ShapeDtypeStruct(geo.L0.shape, dtype)
+    if geo.dim == 3:
+        call = jax.ffi.ffi_call(_ENERGY_TARGETS3[jnp.dtype(dtype)], out, vmap_method="broadcast_all")
+        U = call(u, rot, *_bond_operands3(geo, coef, dtype))
+        return jnp.sum(jnp.where(intact, U, 0.0))
+    call = jax.ffi.ffi_call(_ENERGY_TARGETS[jnp.dtype(dtype)], out, vmap_method="broadcast_all")
     U = call(u, rot, geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_bend))
     return jnp.sum(jnp.where(intact, U, 0.0))
 

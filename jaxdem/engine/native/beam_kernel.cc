@@ -26,6 +26,9 @@
 
 namespace ffi = xla::ffi;
 
+// the law's helpers must inline into the vectorised bond loop (a call keeps its locals in memory)
+#define JAXDEM_INLINE inline __attribute__((always_inline))
+
 namespace {
 
 constexpr double kPi = 3.141592653589793;
@@ -38,7 +41,7 @@ constexpr double kAtan[11] = {1.0, -0.3333333333332858, 0.19999999998882076,
                               -0.043504452574300106, 0.021163217481242648};
 
 template <typename T>
-inline T atan2_poly(T y, T x) {  // jaxdem.dims.two.atan2, branch-free
+JAXDEM_INLINE T atan2_poly(T y, T x) {  // jaxdem.dims.two.atan2, branch-free
   const bool steep = std::fabs(y) > std::fabs(x);
   const T num = steep ? -x : y;
   const T den = steep ? y : x;
@@ -67,6 +70,8 @@ inline T wrap_angle(T a) {  // a − 2π round(a / 2π), round half to even like
 
 template <typename T>
 struct Args {
+  using Real = T;
+  static constexpr int kEnd = 3;  // values per bond end in `ends`
   const T* u;      // (N, 2)
   const T* theta;  // (N,)
   const bool* intact;
@@ -93,6 +98,7 @@ struct Args {
   T dt = 0, U = 0, V = 0;
   T *u_out = nullptr, *th_out = nullptr, *v_out = nullptr, *w_out = nullptr;
   T* energy = nullptr;  // the energy pass only: U of every bond (M,), unmasked
+  const T* sscale = nullptr;  // per-bond strength factor s_b (M,), null: all ones
 };
 
 // Half kick and drift of DEs [lo, hi) (jaxdem.engine.step, same operation order): v½, ω½
@@ -121,7 +127,7 @@ void drift(const Args<T>& a, int64_t lo, int64_t hi) {
 // loop that writes the end loads.
 constexpr int64_t kBlock = 256;
 
-template <typename T, bool BREAK>
+template <typename T, bool BREAK, bool SCALED>
 void bonds_impl(const Args<T>& a, int64_t lo, int64_t hi) {
   using Mask = std::conditional_t<sizeof(T) == 8, int64_t, int32_t>;
   const T* __restrict u = a.u;
@@ -175,10 +181,14 @@ void bonds_impl(const Args<T>& a, int64_t lo, int64_t hi) {
     }
     T* __restrict ei = a.ends + 3 * b0;
     T* __restrict ej = a.ends + 3 * (a.m + b0);
+    const T* __restrict ss = a.sscale + (SCALED ? b0 : 0);
     for (int64_t k = 0; k < nb; ++k) {
       Mask ok = intact[k];  // an integer as wide as T, so that the loop vectorises
-      if constexpr (BREAK)  // max(σ_eq, 0) <= σ_B^f; a NaN σ_eq breaks the bond, as in JAX
-        ok = ok & static_cast<Mask>((osig[k] <= strength) | (osig[k] < T(0)));
+      if constexpr (BREAK) {  // max(σ_eq, 0) <= s_b σ_B^f; a NaN σ_eq breaks it, as in JAX
+        const T limit = SCALED ? strength * ss[k] : strength;
+        const T sig = osig[k] < T(0) ? T(0) : osig[k];  // max(σ, 0), keeping a NaN
+        ok = ok & static_cast<Mask>(sig <= limit);
+      }
       out[k] = static_cast<uint8_t>(ok);
       const T fx = ok ? ofx[k] : T(0), fy = ok ? ofy[k] : T(0);
       const T mi = ok ? omi[k] : T(0), mj = ok ? omj[k] : T(0);
@@ -210,8 +220,9 @@ void energies(const Args<T>& a, int64_t lo, int64_t hi) {
 template <typename T>
 void bonds(const Args<T>& a, int64_t lo, int64_t hi) {
   if (a.energy) energies(a, lo, hi);
-  else if (a.breaking) bonds_impl<T, true>(a, lo, hi);
-  else bonds_impl<T, false>(a, lo, hi);
+  else if (!a.breaking) bonds_impl<T, false, false>(a, lo, hi);
+  else if (a.sscale) bonds_impl<T, true, true>(a, lo, hi);
+  else bonds_impl<T, true, false>(a, lo, hi);
 }
 
 template <typename T>
@@ -236,14 +247,395 @@ void particles(const Args<T>& a, int64_t lo, int64_t hi) {
   }
 }
 
+// ---------------------------------------------------------------------------------------
+// 3D (jaxdem.dims.three; docs/model.md §3, DESIGN §7): DEs carry u (N,3), a unit
+// quaternion q (N,4) = (w, x, y, z) body→world, v, ω (N,3) world frame. Per bond the
+// kinematics are evaluated in "delta" form (every small quantity without cancellation, so
+// float32 keeps the signal of small motions): R = I + S, S = 2w[v]× + 2(vvᵀ − |v|²I);
+// e − e0 = du/L − e0 ext/L; X_k = Cᵀ F_k − I = C0ᵀ δF_k + δCᵀ F_k (δF = S C0); θ_k =
+// log(I + X_k) from vee(X − Xᵀ)/2 and cos φ = 1 + tr X/2. The loads are the exact
+// gradient of U (reverse mode written out): with g_k = ∂U/∂θ_k (the generalised moments),
+// an end frame's left perturbation δ = Cᵀ(φ_k − ψ) moves θ_k by J_l⁻¹(θ_k) δ, and ψ, the
+// infinitesimal rotation of the corotated frame C, has components ψ_a = −b·δd/L,
+// ψ_b = a·δd/L, ψ_e = (½ φ_i·(f_i × b) + ½ φ_j·(f_j × b) − (ā·e)(b·δd)/L)/|a_raw|
+// (f_k = F_k a0). So with h_k = J_l⁻ᵀ g_k = g + ½ θ×g + β θ×(θ×g), H = h_i + h_j:
+//   ∂U/∂d   = N e + (H_e (ā·e)/|a_raw| + H_a) b/L − H_b a/L   (force on i; on j its negative)
+//   ∂U/∂φ_k = C h_k − (H_e / (2|a_raw|)) f_k × b              (moment on k: its negative)
+// β = 1/φ² − (1 + cos φ)/(2φ sin φ) (its series below φ² = 0.1).
+
+template <typename T>
+struct Args3 {
+  using Real = T;
+  static constexpr int kEnd = 6;  // [f (3), moment (3)] per bond end
+  const T* u = nullptr;      // (N, 3)
+  const T* q = nullptr;      // (N, 4)
+  const bool* intact = nullptr;
+  const int32_t* bi = nullptr;
+  const int32_t* bj = nullptr;
+  const T* d0 = nullptr;     // (M, 3)
+  const T* L0 = nullptr;
+  const T* ka = nullptr;     // E A / L0
+  const T* kt = nullptr;     // G J_t / L0
+  const T* kb = nullptr;     // 2 E I / L0
+  const T* frame = nullptr;  // (M, 3, 3): C0 = [e0, a0, b0] as columns
+  const T* sscale = nullptr; // (M,) strength factor, null: ones
+  const int32_t* table = nullptr;
+  T inv_A = 0, rb_I = 0, strength = 0, rb_Jt = 0;
+  bool breaking = false;
+  int64_t n = 0, m = 0, k = 0;
+  T* f = nullptr;    // (N, 3)
+  T* tau = nullptr;  // (N, 3)
+  bool* intact_out = nullptr;
+  T* ends = nullptr;  // (2M + 1, 6)
+  const T *u0 = nullptr, *q0 = nullptr, *v0 = nullptr, *w0 = nullptr, *f0 = nullptr,
+          *tau0 = nullptr, *inv_m = nullptr, *inv_J = nullptr;
+  const bool *fixed = nullptr, *moving = nullptr;
+  int64_t axis = 0;
+  T dt = 0, U = 0, V = 0;
+  T *u_out = nullptr, *q_out = nullptr, *v_out = nullptr, *w_out = nullptr;
+  T* energy = nullptr;
+};
+
+// half kick, drift and the orientation's drift q ← normalise(exp(Δt ω½) ⊗ q)
+// (jaxdem.dims.three.quat_exp / drift_rotation: below |Δt ω½|² = 1e-12 the same series;
+// up to 1e-2 the Taylor series of cos and sin to round-off, beyond that libm).
+template <typename T>
+void drift(const Args3<T>& a, int64_t lo, int64_t hi) {
+  const T h = T(0.5) * a.dt;
+  for (int64_t p = lo; p < hi; ++p) {
+    T vh[3], wh[3];
+    #pragma GCC unroll 16
+    for (int c = 0; c < 3; ++c) {
+      vh[c] = a.v0[3 * p + c] + h * a.f0[3 * p + c] * a.inv_m[p];
+      wh[c] = a.w0[3 * p + c] + h * a.tau0[3 * p + c] * a.inv_J[p];
+      a.v_out[3 * p + c] = vh[c];
+      a.w_out[3 * p + c] = wh[c];
+    }
+    const T pu = a.moving[p] ? a.U : T(0);
+    #pragma GCC unroll 16
+    for (int c = 0; c < 3; ++c) {
+      const T x = a.u0[3 * p + c] + a.dt * vh[c];
+      a.u_out[3 * p + c] = (a.fixed[p] && a.axis == c) ? pu : x;
+    }
+    const T rx = a.dt * wh[0], ry = a.dt * wh[1], rz = a.dt * wh[2];
+    const T t2 = rx * rx + ry * ry + rz * rz;
+    T pw, half;
+    if (t2 < T(1e-12)) {
+      half = T(0.5) - t2 / T(48);
+      pw = T(1) - t2 / T(8);
+    } else if (t2 < T(1e-2)) {  // x = t/2: cos x, ½ sin(x)/x by Taylor (next term < 1e-20)
+      const T x2 = T(0.25) * t2;
+      pw = T(1) + x2 * (T(-1.0 / 2) + x2 * (T(1.0 / 24) + x2 * (T(-1.0 / 720) + x2 * (T(1.0 / 40320)))));
+      half = T(0.5) * (T(1) + x2 * (T(-1.0 / 6) + x2 * (T(1.0 / 120) + x2 * (T(-1.0 / 5040) + x2 * (T(1.0 / 362880))))));
+    } else {
+      const T t = std::sqrt(t2);
+      half = std::sin(T(0.5) * t) / t;
+      pw = std::cos(T(0.5) * t);
+    }
+    const T px = half * rx, py = half * ry, pz = half * rz;
+    const T* q = a.q0 + 4 * p;
+    const T qw = q[0], qx = q[1], qy = q[2], qz = q[3];
+    const T nw = pw * qw - px * qx - py * qy - pz * qz;
+    const T nx = pw * qx + px * qw + py * qz - pz * qy;
+    const T ny = pw * qy - px * qz + py * qw + pz * qx;
+    const T nz = pw * qz + px * qy - py * qx + pz * qw;
+    const T inv = T(1) / std::sqrt(nw * nw + nx * nx + ny * ny + nz * nz);
+    T* o = a.q_out + 4 * p;
+    o[0] = nw * inv; o[1] = nx * inv; o[2] = ny * inv; o[3] = nz * inv;
+  }
+}
+
+// φ/sin φ series coefficients of β(φ) = 1/φ² − (1 + cos φ)/(2 φ sin φ) = Σ β_k φ^(2k)
+constexpr double kBeta[6] = {1.0 / 12, 1.0 / 720, 1.0 / 30240, 1.0 / 1209600, 1.0 / 47900160,
+                             1.0 / 1892437580.3183};
+
+// S C0 of one end: δF (9, row-major [r][c]) from the quaternion (w, x, y, z)
+template <typename T>
+JAXDEM_INLINE void delta_frame(T w, T x, T y, T z, const T* C0, T* dF) {
+  const T s00 = T(-2) * (y * y + z * z), s11 = T(-2) * (x * x + z * z), s22 = T(-2) * (x * x + y * y);
+  const T xy = T(2) * x * y, xz = T(2) * x * z, yz = T(2) * y * z;
+  const T wx = T(2) * w * x, wy = T(2) * w * y, wz = T(2) * w * z;
+  const T S[9] = {s00, xy - wz, xz + wy, xy + wz, s11, yz - wx, xz - wy, yz + wx, s22};
+  #pragma GCC unroll 16
+  for (int r = 0; r < 3; ++r)
+    #pragma GCC unroll 16
+    for (int c = 0; c < 3; ++c)
+      dF[3 * r + c] = S[3 * r] * C0[c] + S[3 * r + 1] * C0[3 + c] + S[3 * r + 2] * C0[6 + c];
+}
+
+// θ = log(I + X) of one end (X = C0ᵀ δF + δCᵀ F), with φ = |θ|, s = sin φ, c = cos φ
+template <typename T>
+JAXDEM_INLINE void end_rotation(const T* C0, const T* dC, const T* dF, T* th, T& phi, T& s, T& c) {
+  T X[9];
+  #pragma GCC unroll 16
+  for (int r = 0; r < 3; ++r)
+    #pragma GCC unroll 16
+    for (int k = 0; k < 3; ++k) {
+      T acc = T(0);
+      #pragma GCC unroll 16
+      for (int l = 0; l < 3; ++l) {
+        const T F = C0[3 * l + k] + dF[3 * l + k];
+        acc += C0[3 * l + r] * dF[3 * l + k] + dC[3 * l + r] * F;
+      }
+      X[3 * r + k] = acc;
+    }
+  const T wx = T(0.5) * (X[7] - X[5]), wy = T(0.5) * (X[2] - X[6]), wz = T(0.5) * (X[3] - X[1]);
+  const T s2 = wx * wx + wy * wy + wz * wz;
+  c = T(1) + T(0.5) * (X[0] + X[4] + X[8]);
+  const bool small = (s2 < T(1e-12)) & (c > T(0));
+  s = std::sqrt(s2);
+  phi = atan2_poly(s, c);
+  // both sides computed, then selected: a division under a condition keeps GCC from
+  // vectorising the loop (it may trap)
+  const T exact = phi / (s > T(0) ? s : T(1)), series = T(1) + s2 * T(1.0 / 6);
+  const T ratio = small ? series : exact;
+  th[0] = ratio * wx; th[1] = ratio * wy; th[2] = ratio * wz;
+}
+
+// h = J_l⁻ᵀ(θ) g = g + ½ θ×g + β θ×(θ×g)
+template <typename T>
+JAXDEM_INLINE void log_adjoint(const T* th, T phi, T s, T c, const T* g, T* h) {
+  const T p2 = phi * phi;
+  T ser = T(kBeta[5]);
+  #pragma GCC unroll 16
+  for (int k = 4; k >= 0; --k) ser = ser * p2 + T(kBeta[k]);
+  const bool use_ser = p2 < T(0.1);
+  const T p2s = use_ser ? T(1) : p2, ps = use_ser ? T(1) : phi * s;
+  const T closed = T(1) / p2s - (T(1) + c) / (T(2) * ps);
+  const T beta = use_ser ? ser : closed;
+  const T tg[3] = {th[1] * g[2] - th[2] * g[1], th[2] * g[0] - th[0] * g[2], th[0] * g[1] - th[1] * g[0]};
+  const T ttg[3] = {th[1] * tg[2] - th[2] * tg[1], th[2] * tg[0] - th[0] * tg[2], th[0] * tg[1] - th[1] * tg[0]};
+  #pragma GCC unroll 16
+  for (int k = 0; k < 3; ++k) h[k] = g[k] + T(0.5) * tg[k] + beta * ttg[k];
+}
+
+template <typename T>
+JAXDEM_INLINE T dot3(const T* a, const T* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+template <typename T>
+JAXDEM_INLINE void cross3(const T* a, const T* b, T* o) {
+  o[0] = a[1] * b[2] - a[2] * b[1]; o[1] = a[2] * b[0] - a[0] * b[2]; o[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+// Kinematics of one bond: ext, 1/L, e, a, b, δC (row-major 3×3: columns δe, δa, δb), δF_i,
+// δF_j, ā·e, 1/|a_raw|, θ_i, θ_j (with φ, sin, cos of each).
+template <typename T>
+struct Kin3 {
+  T ext, inv_L, e[3], a[3], b[3], dC[9], dFi[9], dFj[9], ae, inv_n;
+  T ti[3], tj[3], pi, si, ci, pj, sj, cj;
+};
+
+template <typename T>
+JAXDEM_INLINE void kinematics3(const T* du, const T* qi, const T* qj, const T* d0, T L0, const T* C0,
+                        Kin3<T>& K) {
+  const T d[3] = {d0[0] + du[0], d0[1] + du[1], d0[2] + du[2]};
+  const T L = std::sqrt(dot3(d, d));
+  const T Sm = L + L0;
+  const T q = T(1) / (L * Sm);
+  K.ext = (T(2) * dot3(d0, du) + dot3(du, du)) * (L * q);
+  K.inv_L = Sm * q;
+  const T e0[3] = {C0[0], C0[3], C0[6]}, a0[3] = {C0[1], C0[4], C0[7]}, b0[3] = {C0[2], C0[5], C0[8]};
+  T de[3];
+  #pragma GCC unroll 16
+  for (int k = 0; k < 3; ++k) {
+    de[k] = (du[k] - e0[k] * K.ext) * K.inv_L;
+    K.e[k] = e0[k] + de[k];
+  }
+  delta_frame(qi[0], qi[1], qi[2], qi[3], C0, K.dFi);
+  delta_frame(qj[0], qj[1], qj[2], qj[3], C0, K.dFj);
+  T dab[3], dr[3];
+  #pragma GCC unroll 16
+  for (int k = 0; k < 3; ++k) dab[k] = T(0.5) * (K.dFi[3 * k + 1] + K.dFj[3 * k + 1]);
+  K.ae = dot3(a0, de) + dot3(dab, K.e);
+  #pragma GCC unroll 16
+  for (int k = 0; k < 3; ++k) dr[k] = dab[k] - K.ae * K.e[k];
+  const T mm = T(2) * dot3(a0, dr) + dot3(dr, dr);  // |a_raw|² − 1
+  const T nn = std::sqrt(T(1) + mm);
+  K.inv_n = T(1) / nn;
+  const T shrink = mm * K.inv_n / (T(1) + nn);  // 1 − 1/|a_raw|
+  T da[3], db[3], t1[3], t2[3];
+  #pragma GCC unroll 16
+  for (int k = 0; k < 3; ++k) {
+    da[k] = dr[k] * K.inv_n - a0[k] * shrink;
+    K.a[k] = a0[k] + da[k];
+  }
+  cross3(de, K.a, t1);
+  cross3(e0, da, t2);
+  #pragma GCC unroll 16
+  for (int k = 0; k < 3; ++k) {
+    db[k] = t1[k] + t2[k];
+    K.b[k] = b0[k] + db[k];
+    K.dC[3 * k] = de[k]; K.dC[3 * k + 1] = da[k]; K.dC[3 * k + 2] = db[k];
+  }
+  end_rotation(C0, K.dC, K.dFi, K.ti, K.pi, K.si, K.ci);
+  end_rotation(C0, K.dC, K.dFj, K.tj, K.pj, K.sj, K.cj);
+}
+
+// Loads of one bond from its kinematics: force on i (on j: minus), moments on i and j,
+// and the generalised N, T, |M_i|, |M_j| for the failure criterion.
+template <typename T>
+JAXDEM_INLINE void loads3(const Kin3<T>& K, const T* C0, T ka, T kt, T kb, T* fi, T* mi, T* mj,
+                   T& N, T& Tq, T& Mi, T& Mj) {
+  N = ka * K.ext;
+  Tq = kt * (K.tj[0] - K.ti[0]);
+  const T gi[3] = {-Tq, kb * (T(2) * K.ti[1] + K.tj[1]), kb * (T(2) * K.ti[2] + K.tj[2])};
+  const T gj[3] = {Tq, kb * (K.ti[1] + T(2) * K.tj[1]), kb * (K.ti[2] + T(2) * K.tj[2])};
+  Mi = std::sqrt(gi[1] * gi[1] + gi[2] * gi[2]);
+  Mj = std::sqrt(gj[1] * gj[1] + gj[2] * gj[2]);
+  T hi[3], hj[3];
+  log_adjoint(K.ti, K.pi, K.si, K.ci, gi, hi);
+  log_adjoint(K.tj, K.pj, K.sj, K.cj, gj, hj);
+  const T H0 = hi[0] + hj[0], H1 = hi[1] + hj[1], H2 = hi[2] + hj[2];
+  const T cb = (H0 * K.ae * K.inv_n + H1) * K.inv_L, ca = H2 * K.inv_L;
+  #pragma GCC unroll 16
+  for (int k = 0; k < 3; ++k) fi[k] = N * K.e[k] + cb * K.b[k] - ca * K.a[k];
+  const T kk = T(0.5) * H0 * K.inv_n;
+  T fa[3], fb[3], xi[3], xj[3];
+  #pragma GCC unroll 16
+  for (int k = 0; k < 3; ++k) {
+    fa[k] = C0[3 * k + 1] + K.dFi[3 * k + 1];
+    fb[k] = C0[3 * k + 1] + K.dFj[3 * k + 1];
+  }
+  cross3(fa, K.b, xi);
+  cross3(fb, K.b, xj);
+  #pragma GCC unroll 16
+  for (int k = 0; k < 3; ++k) {
+    mi[k] = kk * xi[k] - (K.e[k] * hi[0] + K.a[k] * hi[1] + K.b[k] * hi[2]);
+    mj[k] = kk * xj[k] - (K.e[k] * hj[0] + K.a[k] * hj[1] + K.b[k] * hj[2]);
+  }
+}
+
+template <typename T, bool BREAK, bool SCALED>
+void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
+  using Mask = std::conditional_t<sizeof(T) == 8, int64_t, int32_t>;
+  const T* __restrict u = a.u;
+  const T* __restrict qq = a.q;
+  const T inv_A = a.inv_A, rb_I = a.rb_I, rb_Jt = a.rb_Jt, strength = a.strength;
+  alignas(64) T g[11][kBlock];  // du (3), q_i (4), q_j (4)
+  alignas(64) T o[10][kBlock];  // f_i (3), m_i (3), m_j (3), σ_eq
+  for (int64_t b0 = lo; b0 < hi; b0 += kBlock) {
+    const int64_t nb = std::min(kBlock, hi - b0);
+    for (int64_t k = 0; k < nb; ++k) {
+      const int64_t i = a.bi[b0 + k], j = a.bj[b0 + k];
+      #pragma GCC unroll 16
+      for (int c = 0; c < 3; ++c) g[c][k] = u[3 * j + c] - u[3 * i + c];
+      #pragma GCC unroll 16
+      for (int c = 0; c < 4; ++c) {
+        g[3 + c][k] = qq[4 * i + c];
+        g[7 + c][k] = qq[4 * j + c];
+      }
+    }
+    const T* __restrict d0 = a.d0 + 3 * b0;
+    const T* __restrict L0v = a.L0 + b0;
+    const T* __restrict C0v = a.frame + 9 * b0;
+    const T* __restrict ka = a.ka + b0;
+    const T* __restrict kt = a.kt + b0;
+    const T* __restrict kb = a.kb + b0;
+#pragma GCC ivdep
+    for (int64_t k = 0; k < nb; ++k) {
+      const T du[3] = {g[0][k], g[1][k], g[2][k]};
+      const T qi[4] = {g[3][k], g[4][k], g[5][k], g[6][k]};
+      const T qj[4] = {g[7][k], g[8][k], g[9][k], g[10][k]};
+      const T* C0 = C0v + 9 * k;
+      Kin3<T> K;
+      kinematics3(du, qi, qj, d0 + 3 * k, L0v[k], C0, K);
+      T fi[3], mi[3], mj[3], N, Tq, Mi, Mj;
+      loads3(K, C0, ka[k], kt[k], kb[k], fi, mi, mj, N, Tq, Mi, Mj);
+      #pragma GCC unroll 16
+      for (int c = 0; c < 3; ++c) {
+        o[c][k] = fi[c];
+        o[3 + c][k] = mi[c];
+        o[6 + c][k] = mj[c];
+      }
+      if constexpr (BREAK) {
+        const T sn = N * inv_A + (Mi > Mj ? Mi : Mj) * rb_I;
+        const T tq = std::fabs(Tq) * rb_Jt;
+        o[9][k] = T(0.5) * (sn + std::sqrt(sn * sn + T(4) * (tq * tq)));
+      }
+    }
+    const uint8_t* __restrict intact = reinterpret_cast<const uint8_t*>(a.intact + b0);
+    uint8_t* __restrict out = reinterpret_cast<uint8_t*>(a.intact_out + b0);
+    const T* __restrict ss = a.sscale + (SCALED ? b0 : 0);
+    T* __restrict ei = a.ends + 6 * b0;
+    T* __restrict ej = a.ends + 6 * (a.m + b0);
+    for (int64_t k = 0; k < nb; ++k) {
+      Mask ok = intact[k];
+      if constexpr (BREAK) {  // σ_eq <= s_b σ_B^f (a NaN σ_eq breaks the bond, as in JAX)
+        const T limit = SCALED ? strength * ss[k] : strength;
+        ok = ok & static_cast<Mask>(o[9][k] <= limit);
+      }
+      out[k] = static_cast<uint8_t>(ok);
+      #pragma GCC unroll 16
+      for (int c = 0; c < 3; ++c) {
+        const T fc = ok ? o[c][k] : T(0);
+        ei[6 * k + c] = fc;
+        ej[6 * k + c] = -fc;
+        ei[6 * k + 3 + c] = ok ? o[3 + c][k] : T(0);
+        ej[6 * k + 3 + c] = ok ? o[6 + c][k] : T(0);
+      }
+    }
+  }
+}
+
+template <typename T>
+void energies(const Args3<T>& a, int64_t lo, int64_t hi) {
+  for (int64_t b = lo; b < hi; ++b) {
+    const int64_t i = a.bi[b], j = a.bj[b];
+    const T du[3] = {a.u[3 * j] - a.u[3 * i], a.u[3 * j + 1] - a.u[3 * i + 1],
+                     a.u[3 * j + 2] - a.u[3 * i + 2]};
+    Kin3<T> K;
+    kinematics3(du, a.q + 4 * i, a.q + 4 * j, a.d0 + 3 * b, a.L0[b], a.frame + 9 * b, K);
+    const T tw = K.tj[0] - K.ti[0];
+    T bend = T(0);
+    #pragma GCC unroll 16
+    for (int c = 1; c < 3; ++c) bend += K.ti[c] * K.ti[c] + K.ti[c] * K.tj[c] + K.tj[c] * K.tj[c];
+    a.energy[b] = T(0.5) * a.ka[b] * K.ext * K.ext + T(0.5) * a.kt[b] * tw * tw + a.kb[b] * bend;
+  }
+}
+
+template <typename T>
+void bonds(const Args3<T>& a, int64_t lo, int64_t hi) {
+  if (a.energy) energies(a, lo, hi);
+  else if (!a.breaking) bonds3_impl<T, false, false>(a, lo, hi);
+  else if (a.sscale) bonds3_impl<T, true, true>(a, lo, hi);
+  else bonds3_impl<T, true, false>(a, lo, hi);
+}
+
+template <typename T>
+void particles(const Args3<T>& a, int64_t lo, int64_t hi) {
+  for (int64_t p = lo; p < hi; ++p) {
+    const int32_t* row = a.table + p * a.k;
+    T s[6] = {0, 0, 0, 0, 0, 0};
+    for (int64_t r = 0; r < a.k; ++r) {
+      const T* e = a.ends + 6 * static_cast<int64_t>(row[r]);
+      #pragma GCC unroll 16
+      for (int c = 0; c < 6; ++c) s[c] += e[c];
+    }
+    #pragma GCC unroll 16
+    for (int c = 0; c < 3; ++c) {
+      a.f[3 * p + c] = s[c];
+      a.tau[3 * p + c] = s[3 + c];
+    }
+    if (a.v_out) {
+      const T h = T(0.5) * a.dt;
+      const T pv = a.moving[p] ? a.V : T(0);
+      #pragma GCC unroll 16
+      for (int c = 0; c < 3; ++c) {
+        const T vc = a.v_out[3 * p + c] + h * s[c] * a.inv_m[p];
+        a.v_out[3 * p + c] = (a.fixed[p] && a.axis == c) ? pv : vc;
+        a.w_out[3 * p + c] = a.w_out[3 * p + c] + h * s[3 + c] * a.inv_J[p];
+      }
+    }
+  }
+}
+
 std::atomic<int64_t> g_ns{0}, g_calls{0};  // time inside the force pass (bench/step.py)
 
 // Work shared by the caller and the pool's workers: chunks are claimed from atomic
 // counters, so any order of arrival finishes — a worker that wakes late just finds
 // fewer chunks (or none) left, and the caller never waits for one that has not started.
-template <typename T>
+template <typename A>  // Args<T> (2D) or Args3<T> (3D): drift, bonds, particles overloaded
 struct Shared {
-  const Args<T>* a;
+  const A* a;
   int64_t bond_chunk, de_chunk, n_bond_chunks, n_de_chunks, n_drift_chunks;
   std::atomic<int64_t> next_drift{0}, drift_done{0}, next_bond{0}, bonds_done{0}, next_de{0};
 
@@ -341,13 +733,14 @@ class Pool {
   std::condition_variable cv_;
 };
 
-template <typename T>
-void run_pass(Args<T>& a) {
+template <typename A>
+void run_pass(A& a) {
+  using T = typename A::Real;
   if (a.ends) {
-    T* pad = a.ends + 3 * 2 * a.m;
-    pad[0] = pad[1] = pad[2] = T(0);
+    T* pad = a.ends + A::kEnd * 2 * a.m;
+    for (int c = 0; c < A::kEnd; ++c) pad[c] = T(0);
   }
-  Shared<T> sh;
+  Shared<A> sh;
   sh.a = &a;
   sh.bond_chunk = 2048;
   sh.de_chunk = 1024;
@@ -355,7 +748,7 @@ void run_pass(Args<T>& a) {
   sh.n_de_chunks = a.energy ? 0 : (a.n + sh.de_chunk - 1) / sh.de_chunk;
   sh.n_drift_chunks = a.v_out ? sh.n_de_chunks : 0;
   const auto t0 = std::chrono::steady_clock::now();
-  Pool::get().run(&Shared<T>::run, &sh);
+  Pool::get().run(&Shared<A>::run, &sh);
   g_ns.fetch_add(std::chrono::duration_cast<std::chrono::nanoseconds>(
       std::chrono::steady_clock::now() - t0).count(), std::memory_order_relaxed);
   g_calls.fetch_add(1, std::memory_order_relaxed);
@@ -408,7 +801,8 @@ ffi::Error Forces(ffi::Buffer<DT> u, ffi::Buffer<DT> theta,
                   ffi::Buffer<ffi::PRED> intact, ffi::Buffer<ffi::S32> bi,
                   ffi::Buffer<ffi::S32> bj, ffi::Buffer<DT> d0, ffi::Buffer<DT> L0,
                   ffi::Buffer<DT> ka, ffi::Buffer<DT> kb, ffi::Buffer<ffi::S32> table,
-                  ffi::Buffer<DT> scalars, bool breaking, ffi::ResultBuffer<DT> f,
+                  ffi::Buffer<DT> sscale, ffi::Buffer<DT> scalars, bool breaking, bool scaled,
+                  ffi::ResultBuffer<DT> f,
                   ffi::ResultBuffer<DT> tau, ffi::ResultBuffer<ffi::PRED> intact_out,
                   ffi::ResultBuffer<DT> ends) {
   using T = ffi::NativeType<DT>;
@@ -421,6 +815,7 @@ ffi::Error Forces(ffi::Buffer<DT> u, ffi::Buffer<DT> theta,
   bt.check(d0.element_count(), 2 * m); bt.check(ka.element_count(), m);
   bt.check(kb.element_count(), m); bt.check(table.element_count(), n * bt.k);
   bt.check(scalars.element_count(), 3); bt.check(f->element_count(), 2 * n);
+  bt.check(sscale.element_count(), scaled ? m : 1);
   bt.check(tau->element_count(), n);
   bt.check(intact_out->element_count(), m); bt.check(ends->element_count(), 3 * (2 * m + 1));
   if (!bt.ok || bt.k == 0)
@@ -430,6 +825,7 @@ ffi::Error Forces(ffi::Buffer<DT> u, ffi::Buffer<DT> theta,
                                intact, bi, bj, d0, L0, ka, kb, table,
                                member<const T>(scalars, b, 3), breaking, bt, b, &*f, &*tau,
                                &*intact_out, &*ends);
+    a.sscale = scaled ? member<const T>(sscale, b, m) : nullptr;
     run_pass(a);
   }
   return ffi::Error::Success();
@@ -443,9 +839,9 @@ ffi::Error Step(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<DT> v,
                 ffi::Buffer<ffi::PRED> intact, ffi::Buffer<ffi::S32> bi,
                 ffi::Buffer<ffi::S32> bj, ffi::Buffer<DT> d0, ffi::Buffer<DT> L0,
                 ffi::Buffer<DT> ka, ffi::Buffer<DT> kb, ffi::Buffer<ffi::S32> table,
-                ffi::Buffer<DT> inv_m, ffi::Buffer<DT> inv_J, ffi::Buffer<ffi::PRED> fixed,
-                ffi::Buffer<ffi::PRED> moving, ffi::Buffer<DT> scalars, bool breaking,
-                int64_t axis,
+                ffi::Buffer<DT> sscale, ffi::Buffer<DT> inv_m, ffi::Buffer<DT> inv_J,
+                ffi::Buffer<ffi::PRED> fixed, ffi::Buffer<ffi::PRED> moving,
+                ffi::Buffer<DT> scalars, bool breaking, bool scaled, int64_t axis,
                 ffi::ResultBuffer<DT> u_out, ffi::ResultBuffer<DT> th_out,
                 ffi::ResultBuffer<DT> v_out, ffi::ResultBuffer<DT> w_out,
                 ffi::ResultBuffer<DT> f, ffi::ResultBuffer<DT> tau,
@@ -464,6 +860,7 @@ ffi::Error Step(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<DT> v,
   bt.check(inv_m.element_count(), n); bt.check(inv_J.element_count(), n);
   bt.check(fixed.element_count(), n); bt.check(moving.element_count(), n);
   bt.check(scalars.element_count(), 6); bt.check(u_out->element_count(), 2 * n);
+  bt.check(sscale.element_count(), scaled ? m : 1);
   bt.check(th_out->element_count(), n);
   bt.check(v_out->element_count(), 2 * n); bt.check(w_out->element_count(), n);
   bt.check(f->element_count(), 2 * n);
@@ -485,6 +882,7 @@ ffi::Error Step(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<DT> v,
     a.inv_m = member<const T>(inv_m, b, n); a.inv_J = member<const T>(inv_J, b, n);
     a.fixed = member<const bool>(fixed, b, n); a.moving = member<const bool>(moving, b, n);
     a.axis = axis;
+    a.sscale = scaled ? member<const T>(sscale, b, m) : nullptr;
     a.dt = sc[3]; a.U = sc[4]; a.V = sc[5];
     a.u_out = member<T>(&*u_out, b, 2 * n); a.th_out = member<T>(&*th_out, b, n);
     a.v_out = member<T>(&*v_out, b, 2 * n); a.w_out = member<T>(&*w_out, b, n);
@@ -518,13 +916,176 @@ ffi::Error Energy(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<ffi::S32
   return ffi::Error::Success();
 }
 
+// --- 3D handlers -------------------------------------------------------------------------
+
+template <typename QBuf, typename L0Buf>
+Batch batch_of3(const QBuf& q, const L0Buf& L0) {  // q: (..., N, 4)
+  Batch bt;
+  const auto qd = q.dimensions();
+  bt.n = qd.size() >= 2 ? qd[qd.size() - 2] : 0;
+  bt.B = bt.n ? q.element_count() / (4 * bt.n) : 1;
+  const auto ld = L0.dimensions();
+  bt.m = ld.size() ? ld[ld.size() - 1] : 1;
+  return bt;
+}
+
+template <typename T, typename F, typename P, typename I>
+void bond_args3(Args3<T>& a, const P& intact, const I& bi, const I& bj, const F& d0,
+                const F& L0, const F& ka, const F& kt, const F& kb, const F& frame,
+                const F& sscale, bool scaled, const I& table, const T* sc, bool breaking,
+                const Batch& bt, int64_t b) {
+  const int64_t n = bt.n, m = bt.m;
+  a.intact = member<const bool>(intact, b, m);
+  a.bi = member<const int32_t>(bi, b, m); a.bj = member<const int32_t>(bj, b, m);
+  a.d0 = member<const T>(d0, b, 3 * m); a.L0 = member<const T>(L0, b, m);
+  a.ka = member<const T>(ka, b, m); a.kt = member<const T>(kt, b, m);
+  a.kb = member<const T>(kb, b, m); a.frame = member<const T>(frame, b, 9 * m);
+  a.sscale = scaled ? member<const T>(sscale, b, m) : nullptr;
+  a.table = member<const int32_t>(table, b, n * bt.k);
+  a.inv_A = sc[0]; a.rb_I = sc[1]; a.strength = sc[2]; a.rb_Jt = sc[3];
+  a.breaking = breaking;
+  a.n = n; a.m = m; a.k = bt.k;
+}
+
+template <typename F, typename P, typename I>
+void check_bonds3(Batch& bt, const P& intact, const I& bi, const I& bj, const F& d0,
+                  const F& L0, const F& ka, const F& kt, const F& kb, const F& frame,
+                  const F& sscale, bool scaled, const I& table) {
+  const auto tdims = table.dimensions();
+  bt.k = tdims.size() >= 2 ? tdims[tdims.size() - 1] : 0;
+  bt.check(intact.element_count(), bt.m); bt.check(bi.element_count(), bt.m);
+  bt.check(bj.element_count(), bt.m); bt.check(d0.element_count(), 3 * bt.m);
+  bt.check(L0.element_count(), bt.m); bt.check(ka.element_count(), bt.m);
+  bt.check(kt.element_count(), bt.m); bt.check(kb.element_count(), bt.m);
+  bt.check(frame.element_count(), 9 * bt.m);
+  bt.check(sscale.element_count(), scaled ? bt.m : 1);
+  bt.check(table.element_count(), bt.n * bt.k);
+  bt.ok = bt.ok && bt.k > 0;
+}
+
+// Forces of the configuration (u, q): scalars = [1/A, R_B/I, σ_B^f, R_B/J_t].
+template <ffi::DataType DT>
+ffi::Error Forces3(ffi::Buffer<DT> u, ffi::Buffer<DT> q, ffi::Buffer<ffi::PRED> intact,
+                   ffi::Buffer<ffi::S32> bi, ffi::Buffer<ffi::S32> bj, ffi::Buffer<DT> d0,
+                   ffi::Buffer<DT> L0, ffi::Buffer<DT> ka, ffi::Buffer<DT> kt,
+                   ffi::Buffer<DT> kb, ffi::Buffer<DT> frame, ffi::Buffer<DT> sscale,
+                   ffi::Buffer<ffi::S32> table, ffi::Buffer<DT> scalars, bool breaking,
+                   bool scaled, ffi::ResultBuffer<DT> f, ffi::ResultBuffer<DT> tau,
+                   ffi::ResultBuffer<ffi::PRED> intact_out, ffi::ResultBuffer<DT> ends) {
+  using T = ffi::NativeType<DT>;
+  Batch bt = batch_of3(q, L0);
+  const int64_t n = bt.n, m = bt.m;
+  check_bonds3(bt, intact, bi, bj, d0, L0, ka, kt, kb, frame, sscale, scaled, table);
+  bt.check(u.element_count(), 3 * n); bt.check(scalars.element_count(), 4);
+  bt.check(f->element_count(), 3 * n); bt.check(tau->element_count(), 3 * n);
+  bt.check(intact_out->element_count(), m); bt.check(ends->element_count(), 6 * (2 * m + 1));
+  if (!bt.ok) return ffi::Error::InvalidArgument("jaxdem 3D beam kernel: inconsistent shapes");
+  for (int64_t b = 0; b < bt.B; ++b) {
+    Args3<T> a;
+    bond_args3<T>(a, intact, bi, bj, d0, L0, ka, kt, kb, frame, sscale, scaled, table,
+                  member<const T>(scalars, b, 4), breaking, bt, b);
+    a.u = member<const T>(u, b, 3 * n); a.q = member<const T>(q, b, 4 * n);
+    a.f = member<T>(&*f, b, 3 * n); a.tau = member<T>(&*tau, b, 3 * n);
+    a.intact_out = member<bool>(&*intact_out, b, m);
+    a.ends = member<T>(&*ends, b, 6 * (2 * m + 1));
+    run_pass(a);
+  }
+  return ffi::Error::Success();
+}
+
+// One velocity-Verlet step in 3D: scalars = [1/A, R_B/I, σ_B^f, R_B/J_t, Δt, U, V].
+template <ffi::DataType DT>
+ffi::Error Step3(ffi::Buffer<DT> u, ffi::Buffer<DT> q, ffi::Buffer<DT> v,
+                 ffi::Buffer<DT> omega, ffi::Buffer<DT> f0, ffi::Buffer<DT> tau0,
+                 ffi::Buffer<ffi::PRED> intact, ffi::Buffer<ffi::S32> bi,
+                 ffi::Buffer<ffi::S32> bj, ffi::Buffer<DT> d0, ffi::Buffer<DT> L0,
+                 ffi::Buffer<DT> ka, ffi::Buffer<DT> kt, ffi::Buffer<DT> kb,
+                 ffi::Buffer<DT> frame, ffi::Buffer<DT> sscale, ffi::Buffer<ffi::S32> table,
+                 ffi::Buffer<DT> inv_m, ffi::Buffer<DT> inv_J, ffi::Buffer<ffi::PRED> fixed,
+                 ffi::Buffer<ffi::PRED> moving, ffi::Buffer<DT> scalars, bool breaking,
+                 bool scaled, int64_t axis, ffi::ResultBuffer<DT> u_out,
+                 ffi::ResultBuffer<DT> q_out, ffi::ResultBuffer<DT> v_out,
+                 ffi::ResultBuffer<DT> w_out, ffi::ResultBuffer<DT> f,
+                 ffi::ResultBuffer<DT> tau, ffi::ResultBuffer<ffi::PRED> intact_out,
+                 ffi::ResultBuffer<DT> ends) {
+  using T = ffi::NativeType<DT>;
+  Batch bt = batch_of3(q, L0);
+  const int64_t n = bt.n, m = bt.m;
+  check_bonds3(bt, intact, bi, bj, d0, L0, ka, kt, kb, frame, sscale, scaled, table);
+  bt.check(u.element_count(), 3 * n); bt.check(v.element_count(), 3 * n);
+  bt.check(omega.element_count(), 3 * n); bt.check(f0.element_count(), 3 * n);
+  bt.check(tau0.element_count(), 3 * n);
+  bt.check(inv_m.element_count(), n); bt.check(inv_J.element_count(), n);
+  bt.check(fixed.element_count(), n); bt.check(moving.element_count(), n);
+  bt.check(scalars.element_count(), 7);
+  bt.check(u_out->element_count(), 3 * n); bt.check(q_out->element_count(), 4 * n);
+  bt.check(v_out->element_count(), 3 * n); bt.check(w_out->element_count(), 3 * n);
+  bt.check(f->element_count(), 3 * n); bt.check(tau->element_count(), 3 * n);
+  bt.check(intact_out->element_count(), m); bt.check(ends->element_count(), 6 * (2 * m + 1));
+  if (!bt.ok) return ffi::Error::InvalidArgument("jaxdem 3D beam kernel: inconsistent shapes");
+  if (axis < 0 || axis > 2)
+    return ffi::Error::InvalidArgument("jaxdem 3D beam kernel: the prescribed axis must be 0, 1 or 2");
+  for (int64_t b = 0; b < bt.B; ++b) {
+    const T* sc = member<const T>(scalars, b, 7);
+    Args3<T> a;
+    bond_args3<T>(a, intact, bi, bj, d0, L0, ka, kt, kb, frame, sscale, scaled, table, sc,
+                  breaking, bt, b);
+    // the bond pass reads the drifted u, q (u_out, q_out), written by the drift phase
+    a.u = member<const T>(&*u_out, b, 3 * n); a.q = member<const T>(&*q_out, b, 4 * n);
+    a.f = member<T>(&*f, b, 3 * n); a.tau = member<T>(&*tau, b, 3 * n);
+    a.intact_out = member<bool>(&*intact_out, b, m);
+    a.ends = member<T>(&*ends, b, 6 * (2 * m + 1));
+    a.u0 = member<const T>(u, b, 3 * n); a.q0 = member<const T>(q, b, 4 * n);
+    a.v0 = member<const T>(v, b, 3 * n); a.w0 = member<const T>(omega, b, 3 * n);
+    a.f0 = member<const T>(f0, b, 3 * n); a.tau0 = member<const T>(tau0, b, 3 * n);
+    a.inv_m = member<const T>(inv_m, b, n); a.inv_J = member<const T>(inv_J, b, n);
+    a.fixed = member<const bool>(fixed, b, n); a.moving = member<const bool>(moving, b, n);
+    a.axis = axis;
+    a.dt = sc[4]; a.U = sc[5]; a.V = sc[6];
+    a.u_out = member<T>(&*u_out, b, 3 * n); a.q_out = member<T>(&*q_out, b, 4 * n);
+    a.v_out = member<T>(&*v_out, b, 3 * n); a.w_out = member<T>(&*w_out, b, 3 * n);
+    run_pass(a);
+  }
+  return ffi::Error::Success();
+}
+
+// Unmasked energy of every bond at (u, q).
+template <ffi::DataType DT>
+ffi::Error Energy3(ffi::Buffer<DT> u, ffi::Buffer<DT> q, ffi::Buffer<ffi::S32> bi,
+                   ffi::Buffer<ffi::S32> bj, ffi::Buffer<DT> d0, ffi::Buffer<DT> L0,
+                   ffi::Buffer<DT> ka, ffi::Buffer<DT> kt, ffi::Buffer<DT> kb,
+                   ffi::Buffer<DT> frame, ffi::ResultBuffer<DT> energy) {
+  using T = ffi::NativeType<DT>;
+  Batch bt = batch_of3(q, L0);
+  const int64_t n = bt.n, m = bt.m;
+  bt.check(u.element_count(), 3 * n); bt.check(bi.element_count(), m);
+  bt.check(bj.element_count(), m); bt.check(d0.element_count(), 3 * m);
+  bt.check(ka.element_count(), m); bt.check(kt.element_count(), m);
+  bt.check(kb.element_count(), m); bt.check(frame.element_count(), 9 * m);
+  bt.check(energy->element_count(), m);
+  if (!bt.ok) return ffi::Error::InvalidArgument("jaxdem 3D beam kernel: inconsistent shapes");
+  for (int64_t b = 0; b < bt.B; ++b) {
+    Args3<T> a;
+    a.u = member<const T>(u, b, 3 * n); a.q = member<const T>(q, b, 4 * n);
+    a.bi = member<const int32_t>(bi, b, m); a.bj = member<const int32_t>(bj, b, m);
+    a.d0 = member<const T>(d0, b, 3 * m); a.L0 = member<const T>(L0, b, m);
+    a.ka = member<const T>(ka, b, m); a.kt = member<const T>(kt, b, m);
+    a.kb = member<const T>(kb, b, m); a.frame = member<const T>(frame, b, 9 * m);
+    a.n = n; a.m = m;
+    a.energy = member<T>(&*energy, b, m);
+    run_pass(a);
+  }
+  return ffi::Error::Success();
+}
+
 }  // namespace
 
 // intact, i, j, d0, L0, k_axial, k_bend, table: the bond arguments of both handlers
 #define JAXDEM_BOND_ARGS(DT)                                                         \
   .Arg<ffi::Buffer<ffi::PRED>>().Arg<ffi::Buffer<ffi::S32>>().Arg<ffi::Buffer<ffi::S32>>() \
       .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>()          \
-      .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<ffi::S32>>()
+      .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<ffi::S32>>()                           \
+      .Arg<ffi::Buffer<DT>>() /* strength_scale (M,), or (1,) unused */
 
 #define JAXDEM_BIND_FORCES(DT)                                               \
   ffi::Ffi::Bind()                                                           \
@@ -533,6 +1094,7 @@ ffi::Error Energy(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<ffi::S32
       JAXDEM_BOND_ARGS(DT)                                                   \
       .Arg<ffi::Buffer<DT>>() /* scalars */                                  \
       .Attr<bool>("breaking")                                                \
+      .Attr<bool>("scaled")                                                  \
       .Ret<ffi::Buffer<DT>>() /* f */                                        \
       .Ret<ffi::Buffer<DT>>() /* tau */                                      \
       .Ret<ffi::Buffer<ffi::PRED>>() /* intact */                            \
@@ -553,6 +1115,7 @@ ffi::Error Energy(ffi::Buffer<DT> u, ffi::Buffer<DT> theta, ffi::Buffer<ffi::S32
       .Arg<ffi::Buffer<ffi::PRED>>() /* moving */                            \
       .Arg<ffi::Buffer<DT>>() /* scalars */                                  \
       .Attr<bool>("breaking")                                                \
+      .Attr<bool>("scaled")                                                  \
       .Attr<int64_t>("axis")                                                 \
       .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* u, theta */          \
       .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* v, omega */          \
@@ -576,6 +1139,66 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_verlet_step_f32, Step<ffi::F32>, JAXDEM_BIN
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_bond_energy_f64, Energy<ffi::F64>, JAXDEM_BIND_ENERGY(ffi::F64));
 XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_bond_energy_f32, Energy<ffi::F32>, JAXDEM_BIND_ENERGY(ffi::F32));
+
+// intact, i, j, d0, L0, k_axial, k_twist, k_bend, frame, strength_scale, table (3D)
+#define JAXDEM_BOND3_ARGS(DT)                                                           \
+  .Arg<ffi::Buffer<ffi::PRED>>().Arg<ffi::Buffer<ffi::S32>>().Arg<ffi::Buffer<ffi::S32>>() \
+      .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>()             \
+      .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>()             \
+      .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<ffi::S32>>()
+
+#define JAXDEM_BIND_FORCES3(DT)                                              \
+  ffi::Ffi::Bind()                                                           \
+      .Arg<ffi::Buffer<DT>>() /* u */                                        \
+      .Arg<ffi::Buffer<DT>>() /* q */                                        \
+      JAXDEM_BOND3_ARGS(DT)                                                  \
+      .Arg<ffi::Buffer<DT>>() /* scalars */                                  \
+      .Attr<bool>("breaking")                                                \
+      .Attr<bool>("scaled")                                                  \
+      .Ret<ffi::Buffer<DT>>() /* f */                                        \
+      .Ret<ffi::Buffer<DT>>() /* tau */                                      \
+      .Ret<ffi::Buffer<ffi::PRED>>() /* intact */                            \
+      .Ret<ffi::Buffer<DT>>() /* ends */
+
+#define JAXDEM_BIND_STEP3(DT)                                                \
+  ffi::Ffi::Bind()                                                           \
+      .Arg<ffi::Buffer<DT>>() /* u */                                        \
+      .Arg<ffi::Buffer<DT>>() /* q */                                        \
+      .Arg<ffi::Buffer<DT>>() /* v */                                        \
+      .Arg<ffi::Buffer<DT>>() /* omega */                                    \
+      .Arg<ffi::Buffer<DT>>() /* f */                                        \
+      .Arg<ffi::Buffer<DT>>() /* tau */                                      \
+      JAXDEM_BOND3_ARGS(DT)                                                  \
+      .Arg<ffi::Buffer<DT>>() /* inv_m */                                    \
+      .Arg<ffi::Buffer<DT>>() /* inv_J */                                    \
+      .Arg<ffi::Buffer<ffi::PRED>>() /* fixed */                             \
+      .Arg<ffi::Buffer<ffi::PRED>>() /* moving */                            \
+      .Arg<ffi::Buffer<DT>>() /* scalars */                                  \
+      .Attr<bool>("breaking")                                                \
+      .Attr<bool>("scaled")                                                  \
+      .Attr<int64_t>("axis")                                                 \
+      .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* u, q */              \
+      .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* v, omega */          \
+      .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* f, tau */            \
+      .Ret<ffi::Buffer<ffi::PRED>>() /* intact */                            \
+      .Ret<ffi::Buffer<DT>>() /* ends */
+
+#define JAXDEM_BIND_ENERGY3(DT)                                                         \
+  ffi::Ffi::Bind()                                                                      \
+      .Arg<ffi::Buffer<DT>>() /* u */                                                   \
+      .Arg<ffi::Buffer<DT>>() /* q */                                                   \
+      .Arg<ffi::Buffer<ffi::S32>>().Arg<ffi::Buffer<ffi::S32>>() /* i, j */             \
+      .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>() /* d0, L0 */                       \
+      .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>() /* k_axial, k_twist */             \
+      .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>() /* k_bend, frame */                \
+      .Ret<ffi::Buffer<DT>>() /* U per bond */
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_beam_forces3_f64, Forces3<ffi::F64>, JAXDEM_BIND_FORCES3(ffi::F64));
+XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_beam_forces3_f32, Forces3<ffi::F32>, JAXDEM_BIND_FORCES3(ffi::F32));
+XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_verlet_step3_f64, Step3<ffi::F64>, JAXDEM_BIND_STEP3(ffi::F64));
+XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_verlet_step3_f32, Step3<ffi::F32>, JAXDEM_BIND_STEP3(ffi::F32));
+XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_bond_energy3_f64, Energy3<ffi::F64>, JAXDEM_BIND_ENERGY3(ffi::F64));
+XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_bond_energy3_f32, Energy3<ffi::F32>, JAXDEM_BIND_ENERGY3(ffi::F32));
 
 // Seconds spent in the force pass and the number of passes since the last reset.
 extern "C" void jaxdem_kernel_stats(double* seconds, int64_t* calls, int reset) {
