@@ -21,6 +21,10 @@
 #include <mutex>
 #include <thread>
 #include <type_traits>
+#include <utility>
+#if defined(__AVX__)
+#include <immintrin.h>
+#endif
 
 #include "xla/ffi/api/ffi.h"
 
@@ -345,20 +349,66 @@ void drift(const Args3<T>& a, int64_t lo, int64_t hi) {
   }
 }
 
-// φ/sin φ series coefficients of β(φ) = 1/φ² − (1 + cos φ)/(2 φ sin φ) = Σ β_k φ^(2k)
+// The 3D law is written once for T = a float (the energy pass, the drift) or a GCC vector
+// of floats (the bond pass: W bonds per operation, W = 4 doubles or 8 floats with AVX).
+// GCC's auto-vectoriser gave up on this loop (its ≈ 600 operations on local arrays), so
+// the lanes are explicit; every lane does exactly the scalar arithmetic.
+#if defined(__AVX__)
+typedef double VecD __attribute__((vector_size(32)));
+typedef float VecF __attribute__((vector_size(32)));
+JAXDEM_INLINE VecD vsqrt(VecD x) { return (VecD)_mm256_sqrt_pd((__m256d)x); }
+JAXDEM_INLINE VecF vsqrt(VecF x) { return (VecF)_mm256_sqrt_ps((__m256)x); }
+template <typename T> struct Lanes;
+template <> struct Lanes<double> { using V = VecD; };
+template <> struct Lanes<float> { using V = VecF; };
+#else
+template <typename T> struct Lanes { using V = T; };  // one bond at a time
+#endif
+JAXDEM_INLINE double vsqrt(double x) { return std::sqrt(x); }
+JAXDEM_INLINE float vsqrt(float x) { return std::sqrt(x); }
+
+template <typename T> struct Elem { using type = std::remove_reference_t<decltype(std::declval<T&>()[0])>; };
+template <> struct Elem<double> { using type = double; };
+template <> struct Elem<float> { using type = float; };
+template <typename T>
+JAXDEM_INLINE T cst(double x) { return T{} + static_cast<typename Elem<T>::type>(x); }
+template <typename T>
+JAXDEM_INLINE T vabs(T x) { return x < cst<T>(0) ? -x : x; }
+
+// atan2(y, x) for y >= +0: jaxdem.dims.two.atan2 (same reduction and polynomial)
+template <typename T>
+JAXDEM_INLINE T atan2_nonneg(T y, T x) {
+  const T ax = vabs(x);
+  const auto steep = y > ax;
+  const T num = steep ? -x : y;
+  const T den = steep ? y : x;
+  const auto big = vabs(num) > cst<T>(kTanPi8) * vabs(den);
+  const T s = ((num < cst<T>(0)) == (den < cst<T>(0))) ? cst<T>(1) : cst<T>(-1);
+  const T z = (big ? num - s * den : num) /
+              (big ? den + s * num : (den == cst<T>(0) ? cst<T>(1) : den));
+  const T w = z * z;
+  T p = cst<T>(kAtan[10]);
+#pragma GCC unroll 16
+  for (int k = 9; k >= 0; --k) p = p * w + cst<T>(kAtan[k]);
+  const T base = steep ? cst<T>(kPi / 2) : (x < cst<T>(0) ? cst<T>(kPi) : cst<T>(0));
+  return (base + (big ? s * cst<T>(kPi / 4) : cst<T>(0))) + z * p;
+}
+
+// series coefficients of β(φ) = 1/φ² − (1 + cos φ)/(2 φ sin φ) = Σ β_k φ^(2k)
 constexpr double kBeta[6] = {1.0 / 12, 1.0 / 720, 1.0 / 30240, 1.0 / 1209600, 1.0 / 47900160,
                              1.0 / 1892437580.3183};
 
 // S C0 of one end: δF (9, row-major [r][c]) from the quaternion (w, x, y, z)
 template <typename T>
 JAXDEM_INLINE void delta_frame(T w, T x, T y, T z, const T* C0, T* dF) {
-  const T s00 = T(-2) * (y * y + z * z), s11 = T(-2) * (x * x + z * z), s22 = T(-2) * (x * x + y * y);
-  const T xy = T(2) * x * y, xz = T(2) * x * z, yz = T(2) * y * z;
-  const T wx = T(2) * w * x, wy = T(2) * w * y, wz = T(2) * w * z;
+  const T two = cst<T>(2);
+  const T s00 = -two * (y * y + z * z), s11 = -two * (x * x + z * z), s22 = -two * (x * x + y * y);
+  const T xy = two * x * y, xz = two * x * z, yz = two * y * z;
+  const T wx = two * w * x, wy = two * w * y, wz = two * w * z;
   const T S[9] = {s00, xy - wz, xz + wy, xy + wz, s11, yz - wx, xz - wy, yz + wx, s22};
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int r = 0; r < 3; ++r)
-    #pragma GCC unroll 16
+#pragma GCC unroll 16
     for (int c = 0; c < 3; ++c)
       dF[3 * r + c] = S[3 * r] * C0[c] + S[3 * r + 1] * C0[3 + c] + S[3 * r + 2] * C0[6 + c];
 }
@@ -367,27 +417,26 @@ JAXDEM_INLINE void delta_frame(T w, T x, T y, T z, const T* C0, T* dF) {
 template <typename T>
 JAXDEM_INLINE void end_rotation(const T* C0, const T* dC, const T* dF, T* th, T& phi, T& s, T& c) {
   T X[9];
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int r = 0; r < 3; ++r)
-    #pragma GCC unroll 16
+#pragma GCC unroll 16
     for (int k = 0; k < 3; ++k) {
-      T acc = T(0);
-      #pragma GCC unroll 16
+      T acc = cst<T>(0);
+#pragma GCC unroll 16
       for (int l = 0; l < 3; ++l) {
         const T F = C0[3 * l + k] + dF[3 * l + k];
         acc += C0[3 * l + r] * dF[3 * l + k] + dC[3 * l + r] * F;
       }
       X[3 * r + k] = acc;
     }
-  const T wx = T(0.5) * (X[7] - X[5]), wy = T(0.5) * (X[2] - X[6]), wz = T(0.5) * (X[3] - X[1]);
+  const T half = cst<T>(0.5);
+  const T wx = half * (X[7] - X[5]), wy = half * (X[2] - X[6]), wz = half * (X[3] - X[1]);
   const T s2 = wx * wx + wy * wy + wz * wz;
-  c = T(1) + T(0.5) * (X[0] + X[4] + X[8]);
-  const bool small = (s2 < T(1e-12)) & (c > T(0));
-  s = std::sqrt(s2);
-  phi = atan2_poly(s, c);
-  // both sides computed, then selected: a division under a condition keeps GCC from
-  // vectorising the loop (it may trap)
-  const T exact = phi / (s > T(0) ? s : T(1)), series = T(1) + s2 * T(1.0 / 6);
+  c = cst<T>(1) + half * (X[0] + X[4] + X[8]);
+  const auto small = (s2 < cst<T>(1e-12)) & (c > cst<T>(0));
+  s = vsqrt(s2);
+  phi = atan2_nonneg(s, c);
+  const T exact = phi / (s > cst<T>(0) ? s : cst<T>(1)), series = cst<T>(1) + s2 * cst<T>(1.0 / 6);
   const T ratio = small ? series : exact;
   th[0] = ratio * wx; th[1] = ratio * wy; th[2] = ratio * wz;
 }
@@ -396,17 +445,17 @@ JAXDEM_INLINE void end_rotation(const T* C0, const T* dC, const T* dF, T* th, T&
 template <typename T>
 JAXDEM_INLINE void log_adjoint(const T* th, T phi, T s, T c, const T* g, T* h) {
   const T p2 = phi * phi;
-  T ser = T(kBeta[5]);
-  #pragma GCC unroll 16
-  for (int k = 4; k >= 0; --k) ser = ser * p2 + T(kBeta[k]);
-  const bool use_ser = p2 < T(0.1);
-  const T p2s = use_ser ? T(1) : p2, ps = use_ser ? T(1) : phi * s;
-  const T closed = T(1) / p2s - (T(1) + c) / (T(2) * ps);
+  T ser = cst<T>(kBeta[5]);
+#pragma GCC unroll 16
+  for (int k = 4; k >= 0; --k) ser = ser * p2 + cst<T>(kBeta[k]);
+  const auto use_ser = p2 < cst<T>(0.1);
+  const T p2s = use_ser ? cst<T>(1) : p2, ps = use_ser ? cst<T>(1) : phi * s;
+  const T closed = cst<T>(1) / p2s - (cst<T>(1) + c) / (cst<T>(2) * ps);
   const T beta = use_ser ? ser : closed;
   const T tg[3] = {th[1] * g[2] - th[2] * g[1], th[2] * g[0] - th[0] * g[2], th[0] * g[1] - th[1] * g[0]};
   const T ttg[3] = {th[1] * tg[2] - th[2] * tg[1], th[2] * tg[0] - th[0] * tg[2], th[0] * tg[1] - th[1] * tg[0]};
-  #pragma GCC unroll 16
-  for (int k = 0; k < 3; ++k) h[k] = g[k] + T(0.5) * tg[k] + beta * ttg[k];
+#pragma GCC unroll 16
+  for (int k = 0; k < 3; ++k) h[k] = g[k] + cst<T>(0.5) * tg[k] + beta * ttg[k];
 }
 
 template <typename T>
@@ -425,17 +474,18 @@ struct Kin3 {
 };
 
 template <typename T>
-JAXDEM_INLINE void kinematics3(const T* du, const T* qi, const T* qj, const T* d0, T L0, const T* C0,
-                        Kin3<T>& K) {
+JAXDEM_INLINE void kinematics3(const T* du, const T* qi, const T* qj, const T* d0, T L0,
+                               const T* C0, Kin3<T>& K) {
+  const T one = cst<T>(1), two = cst<T>(2), half = cst<T>(0.5);
   const T d[3] = {d0[0] + du[0], d0[1] + du[1], d0[2] + du[2]};
-  const T L = std::sqrt(dot3(d, d));
+  const T L = vsqrt(dot3(d, d));
   const T Sm = L + L0;
-  const T q = T(1) / (L * Sm);
-  K.ext = (T(2) * dot3(d0, du) + dot3(du, du)) * (L * q);
+  const T q = one / (L * Sm);
+  K.ext = (two * dot3(d0, du) + dot3(du, du)) * (L * q);
   K.inv_L = Sm * q;
   const T e0[3] = {C0[0], C0[3], C0[6]}, a0[3] = {C0[1], C0[4], C0[7]}, b0[3] = {C0[2], C0[5], C0[8]};
   T de[3];
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) {
     de[k] = (du[k] - e0[k] * K.ext) * K.inv_L;
     K.e[k] = e0[k] + de[k];
@@ -443,28 +493,28 @@ JAXDEM_INLINE void kinematics3(const T* du, const T* qi, const T* qj, const T* d
   delta_frame(qi[0], qi[1], qi[2], qi[3], C0, K.dFi);
   delta_frame(qj[0], qj[1], qj[2], qj[3], C0, K.dFj);
   T dab[3], dr[3];
-  #pragma GCC unroll 16
-  for (int k = 0; k < 3; ++k) dab[k] = T(0.5) * (K.dFi[3 * k + 1] + K.dFj[3 * k + 1]);
+#pragma GCC unroll 16
+  for (int k = 0; k < 3; ++k) dab[k] = half * (K.dFi[3 * k + 1] + K.dFj[3 * k + 1]);
   K.ae = dot3(a0, de) + dot3(dab, K.e);
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) dr[k] = dab[k] - K.ae * K.e[k];
-  const T mm = T(2) * dot3(a0, dr) + dot3(dr, dr);  // |a_raw|² − 1
-  const T nn = std::sqrt(T(1) + mm);
-  K.inv_n = T(1) / nn;
-  const T shrink = mm * K.inv_n / (T(1) + nn);  // 1 − 1/|a_raw|
-  T da[3], db[3], t1[3], t2[3];
-  #pragma GCC unroll 16
+  const T mm = two * dot3(a0, dr) + dot3(dr, dr);  // |a_raw|² − 1
+  const T nn = vsqrt(one + mm);
+  K.inv_n = one / nn;
+  const T shrink = mm * K.inv_n / (one + nn);  // 1 − 1/|a_raw|
+  T da[3], t1[3], t2[3];
+#pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) {
     da[k] = dr[k] * K.inv_n - a0[k] * shrink;
     K.a[k] = a0[k] + da[k];
   }
   cross3(de, K.a, t1);
   cross3(e0, da, t2);
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) {
-    db[k] = t1[k] + t2[k];
-    K.b[k] = b0[k] + db[k];
-    K.dC[3 * k] = de[k]; K.dC[3 * k + 1] = da[k]; K.dC[3 * k + 2] = db[k];
+    const T db = t1[k] + t2[k];
+    K.b[k] = b0[k] + db;
+    K.dC[3 * k] = de[k]; K.dC[3 * k + 1] = da[k]; K.dC[3 * k + 2] = db;
   }
   end_rotation(C0, K.dC, K.dFi, K.ti, K.pi, K.si, K.ci);
   end_rotation(C0, K.dC, K.dFj, K.tj, K.pj, K.sj, K.cj);
@@ -474,82 +524,89 @@ JAXDEM_INLINE void kinematics3(const T* du, const T* qi, const T* qj, const T* d
 // and the generalised N, T, |M_i|, |M_j| for the failure criterion.
 template <typename T>
 JAXDEM_INLINE void loads3(const Kin3<T>& K, const T* C0, T ka, T kt, T kb, T* fi, T* mi, T* mj,
-                   T& N, T& Tq, T& Mi, T& Mj) {
+                          T& N, T& Tq, T& Mi, T& Mj) {
+  const T two = cst<T>(2);
   N = ka * K.ext;
   Tq = kt * (K.tj[0] - K.ti[0]);
-  const T gi[3] = {-Tq, kb * (T(2) * K.ti[1] + K.tj[1]), kb * (T(2) * K.ti[2] + K.tj[2])};
-  const T gj[3] = {Tq, kb * (K.ti[1] + T(2) * K.tj[1]), kb * (K.ti[2] + T(2) * K.tj[2])};
-  Mi = std::sqrt(gi[1] * gi[1] + gi[2] * gi[2]);
-  Mj = std::sqrt(gj[1] * gj[1] + gj[2] * gj[2]);
+  const T gi[3] = {-Tq, kb * (two * K.ti[1] + K.tj[1]), kb * (two * K.ti[2] + K.tj[2])};
+  const T gj[3] = {Tq, kb * (K.ti[1] + two * K.tj[1]), kb * (K.ti[2] + two * K.tj[2])};
+  Mi = vsqrt(gi[1] * gi[1] + gi[2] * gi[2]);
+  Mj = vsqrt(gj[1] * gj[1] + gj[2] * gj[2]);
   T hi[3], hj[3];
   log_adjoint(K.ti, K.pi, K.si, K.ci, gi, hi);
   log_adjoint(K.tj, K.pj, K.sj, K.cj, gj, hj);
   const T H0 = hi[0] + hj[0], H1 = hi[1] + hj[1], H2 = hi[2] + hj[2];
   const T cb = (H0 * K.ae * K.inv_n + H1) * K.inv_L, ca = H2 * K.inv_L;
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) fi[k] = N * K.e[k] + cb * K.b[k] - ca * K.a[k];
-  const T kk = T(0.5) * H0 * K.inv_n;
+  const T kk = cst<T>(0.5) * H0 * K.inv_n;
   T fa[3], fb[3], xi[3], xj[3];
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) {
     fa[k] = C0[3 * k + 1] + K.dFi[3 * k + 1];
     fb[k] = C0[3 * k + 1] + K.dFj[3 * k + 1];
   }
   cross3(fa, K.b, xi);
   cross3(fb, K.b, xj);
-  #pragma GCC unroll 16
+#pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) {
     mi[k] = kk * xi[k] - (K.e[k] * hi[0] + K.a[k] * hi[1] + K.b[k] * hi[2]);
     mj[k] = kk * xj[k] - (K.e[k] * hj[0] + K.a[k] * hj[1] + K.b[k] * hj[2]);
   }
 }
 
+// Bonds in blocks of kBlock3: a scalar loop gathers each bond's DE data and constants into
+// columns (the last bond repeated up to a multiple of W), the law runs on W lanes at a
+// time, and a scalar loop writes the masked end loads.
+constexpr int64_t kBlock3 = 64;
+enum { kDu = 0, kQi = 3, kQj = 7, kD0 = 11, kL0 = 14, kC0 = 15, kKa = 24, kKt = 25, kKb = 26, kCols = 27 };
+
 template <typename T, bool BREAK, bool SCALED>
 void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
-  using Mask = std::conditional_t<sizeof(T) == 8, int64_t, int32_t>;
+  using V = typename Lanes<T>::V;
+  constexpr int64_t W = sizeof(V) / sizeof(T);
   const T* __restrict u = a.u;
   const T* __restrict qq = a.q;
-  const T inv_A = a.inv_A, rb_I = a.rb_I, rb_Jt = a.rb_Jt, strength = a.strength;
-  alignas(64) T g[11][kBlock];  // du (3), q_i (4), q_j (4)
-  alignas(64) T o[10][kBlock];  // f_i (3), m_i (3), m_j (3), σ_eq
-  for (int64_t b0 = lo; b0 < hi; b0 += kBlock) {
-    const int64_t nb = std::min(kBlock, hi - b0);
-    for (int64_t k = 0; k < nb; ++k) {
-      const int64_t i = a.bi[b0 + k], j = a.bj[b0 + k];
-      #pragma GCC unroll 16
-      for (int c = 0; c < 3; ++c) g[c][k] = u[3 * j + c] - u[3 * i + c];
-      #pragma GCC unroll 16
+  alignas(64) T g[kCols][kBlock3];
+  alignas(64) T o[10][kBlock3];  // f_i (3), m_i (3), m_j (3), σ_eq
+  const V inv_A = cst<V>(0) + a.inv_A, rb_I = cst<V>(0) + a.rb_I, rb_Jt = cst<V>(0) + a.rb_Jt;
+  for (int64_t b0 = lo; b0 < hi; b0 += kBlock3) {
+    const int64_t nb = std::min(kBlock3, hi - b0), nv = (nb + W - 1) / W * W;
+    for (int64_t k = 0; k < nv; ++k) {
+      const int64_t b = b0 + std::min(k, nb - 1);
+      const int64_t i = a.bi[b], j = a.bj[b];
+      for (int c = 0; c < 3; ++c) g[kDu + c][k] = u[3 * j + c] - u[3 * i + c];
       for (int c = 0; c < 4; ++c) {
-        g[3 + c][k] = qq[4 * i + c];
-        g[7 + c][k] = qq[4 * j + c];
+        g[kQi + c][k] = qq[4 * i + c];
+        g[kQj + c][k] = qq[4 * j + c];
       }
+      for (int c = 0; c < 3; ++c) g[kD0 + c][k] = a.d0[3 * b + c];
+      g[kL0][k] = a.L0[b];
+      for (int c = 0; c < 9; ++c) g[kC0 + c][k] = a.frame[9 * b + c];
+      g[kKa][k] = a.ka[b]; g[kKt][k] = a.kt[b]; g[kKb][k] = a.kb[b];
     }
-    const T* __restrict d0 = a.d0 + 3 * b0;
-    const T* __restrict L0v = a.L0 + b0;
-    const T* __restrict C0v = a.frame + 9 * b0;
-    const T* __restrict ka = a.ka + b0;
-    const T* __restrict kt = a.kt + b0;
-    const T* __restrict kb = a.kb + b0;
-#pragma GCC ivdep
-    for (int64_t k = 0; k < nb; ++k) {
-      const T du[3] = {g[0][k], g[1][k], g[2][k]};
-      const T qi[4] = {g[3][k], g[4][k], g[5][k], g[6][k]};
-      const T qj[4] = {g[7][k], g[8][k], g[9][k], g[10][k]};
-      const T* C0 = C0v + 9 * k;
-      Kin3<T> K;
-      kinematics3(du, qi, qj, d0 + 3 * k, L0v[k], C0, K);
-      T fi[3], mi[3], mj[3], N, Tq, Mi, Mj;
-      loads3(K, C0, ka[k], kt[k], kb[k], fi, mi, mj, N, Tq, Mi, Mj);
-      #pragma GCC unroll 16
+    for (int64_t k = 0; k < nv; k += W) {
+      auto col = [&](int c) { return *reinterpret_cast<const V*>(&g[c][k]); };
+      const V du[3] = {col(kDu), col(kDu + 1), col(kDu + 2)};
+      const V qi[4] = {col(kQi), col(kQi + 1), col(kQi + 2), col(kQi + 3)};
+      const V qj[4] = {col(kQj), col(kQj + 1), col(kQj + 2), col(kQj + 3)};
+      const V d0[3] = {col(kD0), col(kD0 + 1), col(kD0 + 2)};
+      V C0[9];
+      for (int c = 0; c < 9; ++c) C0[c] = col(kC0 + c);
+      Kin3<V> K;
+      kinematics3(du, qi, qj, d0, col(kL0), C0, K);
+      V fi[3], mi[3], mj[3], N, Tq, Mi, Mj;
+      loads3(K, C0, col(kKa), col(kKt), col(kKb), fi, mi, mj, N, Tq, Mi, Mj);
+      auto put = [&](int c, V x) { *reinterpret_cast<V*>(&o[c][k]) = x; };
       for (int c = 0; c < 3; ++c) {
-        o[c][k] = fi[c];
-        o[3 + c][k] = mi[c];
-        o[6 + c][k] = mj[c];
+        put(c, fi[c]);
+        put(3 + c, mi[c]);
+        put(6 + c, mj[c]);
       }
       if constexpr (BREAK) {
-        const T sn = N * inv_A + (Mi > Mj ? Mi : Mj) * rb_I;
-        const T tq = std::fabs(Tq) * rb_Jt;
-        o[9][k] = T(0.5) * (sn + std::sqrt(sn * sn + T(4) * (tq * tq)));
+        const V sn = N * inv_A + (Mi > Mj ? Mi : Mj) * rb_I;
+        const V tq = vabs(Tq) * rb_Jt;
+        put(9, cst<V>(0.5) * (sn + vsqrt(sn * sn + cst<V>(4) * (tq * tq))));
       }
     }
     const uint8_t* __restrict intact = reinterpret_cast<const uint8_t*>(a.intact + b0);
@@ -558,13 +615,12 @@ void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
     T* __restrict ei = a.ends + 6 * b0;
     T* __restrict ej = a.ends + 6 * (a.m + b0);
     for (int64_t k = 0; k < nb; ++k) {
-      Mask ok = intact[k];
+      bool ok = intact[k];
       if constexpr (BREAK) {  // σ_eq <= s_b σ_B^f (a NaN σ_eq breaks the bond, as in JAX)
-        const T limit = SCALED ? strength * ss[k] : strength;
-        ok = ok & static_cast<Mask>(o[9][k] <= limit);
+        const T limit = SCALED ? a.strength * ss[k] : a.strength;
+        ok = ok && (o[9][k] <= limit);
       }
       out[k] = static_cast<uint8_t>(ok);
-      #pragma GCC unroll 16
       for (int c = 0; c < 3; ++c) {
         const T fc = ok ? o[c][k] : T(0);
         ei[6 * k + c] = fc;
