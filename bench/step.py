@@ -7,6 +7,8 @@
     python bench/step.py --skips                  # savings of the scene switches
     XLA_FLAGS=--xla_cpu_enable_concurrency_optimized_scheduler=false python bench/step.py
     XLA_FLAGS=--xla_force_host_platform_device_count=2 python bench/step.py --sharded off on
+    python bench/step.py --dim 3                  # 46³ jittered cubic lattice (97 k DE, 286 k bonds)
+    python bench/step.py --dim 3 --side 20 46 --reduction native table --precision float64
 
 Variants: size (triangular lattices of ≈ 2 k, 26 k, 100 k DE, or a sample), float64 /
 float32 (displacement form), the engine (`--reduction native`: the compiled kernel,
@@ -18,6 +20,12 @@ wall time and the best CPU time are reported (cpu_util = CPU/wall of the best ch
 on CPU splits large loops over the cores, scatters run on one). The machine is shared:
 take the best of several runs, and read cpu ns (CPU time per bond-step) as the cost
 that other jobs inflate least. Batched figures are per member (ns per bond-step per sample).
+
+`--dim 3`: a jittered simple cubic lattice of `--side`³ spheres (spacing 2 r̄, jitter
+0.05 r̄) bonded to its 6 neighbours, in internal units, pulled along z; a jitted scan of
+`--steps` steps of `jaxdem.engine.native.step` ("native") or, where the JAX engine
+implements 3D, `jaxdem.engine.step.step` ("table" / "segment_sum"); breaking on/off,
+both precisions, batch 1. "kernel µs" is the mean time of one native step call.
 """
 
 from __future__ import annotations
@@ -131,6 +139,131 @@ def time_variant(sample, precision, reduction, breaking, steps, repeat, batch=1,
                 kernel_us=kernel_us)
 
 
+def cubic_lattice_3d(side: int, jitter: float = 0.05, seed: int = 0):
+    """(x0 (side³, 3), pairs (M, 2)) of a jittered simple cubic lattice, spacing 2 (r̄ = 1)."""
+    rng = np.random.default_rng(seed)
+    g = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    x0 = 2.0 * g + jitter * rng.normal(size=g.shape)
+    idx = np.arange(side**3).reshape(side, side, side)
+    pairs = np.concatenate([np.stack([idx[:-1].ravel(), idx[1:].ravel()], 1),
+                            np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1),
+                            np.stack([idx[:, :, :-1].ravel(), idx[:, :, 1:].ravel()], 1)])
+    return x0, pairs
+
+
+@dataclasses.dataclass(frozen=True)
+class _Cfg3:  # what the 3D steps read of a driver Config
+    units: object = None
+    breaking: bool = True
+    reduction: str = "table"
+
+
+def _pull(t, drive, units):
+    del units
+    return drive * t, drive * jnp.ones_like(t)
+
+
+def prepare_3d(side, precision, breaking, reduction="table"):
+    """Geometry, coefficients (with k_twist), a z-pull boundary and a perturbed state of the
+    3D lattice, in internal units (E_B = 0.02865 ≙ 2865 GPa at 1e11 Pa, λ = 0.3, ρ = 1,
+    Δt = 1: ≈ 0.1 of the axial period)."""
+    from jaxdem.dims import three
+    from jaxdem.engine.beam import Coef
+    from jaxdem.engine.boundary import Boundary
+    from jaxdem.engine.state import Geometry, State, bond_table, pytree_dataclass
+
+    dtype = driver.DTYPES[precision]
+    x0, pairs = cubic_lattice_3d(side)
+    d0 = x0[pairs[:, 1]] - x0[pairs[:, 0]]
+    L0 = np.linalg.norm(d0, axis=1)
+    f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
+    frame = jax.vmap(three.reference_frame)(jnp.asarray(d0))
+    base = dict(x0=f(x0), radius=f(np.ones(len(x0))), i=jnp.asarray(pairs[:, 0], jnp.int32),
+                j=jnp.asarray(pairs[:, 1], jnp.int32), d0=f(d0), L0=f(L0),
+                table=jnp.asarray(bond_table(pairs, len(x0))), mean_radius=f(1.0),
+                volume_ratio=f(1.0))
+    if "frame" in {fl.name for fl in dataclasses.fields(Geometry)}:
+        geo = Geometry(**base, frame=f(frame))
+    else:  # until the engine's Geometry carries the 3D fields
+        geo = pytree_dataclass(type("Geometry3", (Geometry,), {
+            "__annotations__": {"frame": jax.Array, "strength_scale": object},
+            "frame": None, "strength_scale": None}))(**base, frame=f(frame))
+    E, nu, rb = 0.02865, 0.3, 0.3
+    A, I = np.pi * rb**2, 0.25 * np.pi * rb**4
+    m = 4.0 / 3.0 * np.pi
+    kw = dict(inv_m=f(np.full(len(x0), 1 / m)), inv_J=f(np.full(len(x0), 1 / (0.4 * m))),
+              mass=f(np.full(len(x0), m)), inertia=f(np.full(len(x0), 0.4 * m)), EA=f(E * A),
+              EI=f(E * I), A=f(A), I=f(I), rb=f(rb), strength=f(1e9), dt=f(1.0),
+              k_axial=f(E * A / L0), k_bend=f(2 * E * I / L0),
+              k_twist=f(E / (2 * (1 + nu)) * 2 * I / L0))
+    if "k_twist" in {fl.name for fl in dataclasses.fields(Coef)}:
+        coef = Coef(**kw)
+    else:
+        coef = pytree_dataclass(type("Coef3", (Coef,), {"__annotations__": {"k_twist": jax.Array},
+                                                         "k_twist": None}))(**kw)
+    z = x0[:, 2]
+    bnd = Boundary(fixed=jnp.asarray((z < 1) | (z > z.max() - 1)), moving=jnp.asarray(z > z.max() - 1),
+                   drive=f(1e-4), axis=2, program=_pull)
+    rng = np.random.default_rng(1)
+    n = len(x0)
+    q = three.quat_exp(jnp.asarray(0.01 * rng.normal(size=(n, 3))))
+    st = State(u=f(1e-3 * rng.normal(size=(n, 3))), rot=f(q), v=f(np.zeros((n, 3))),
+               omega=f(1e-4 * rng.normal(size=(n, 3))), f=f(np.zeros((n, 3))),
+               tau=f(np.zeros((n, 3))), intact=jnp.ones(len(pairs), bool),
+               step=jnp.zeros((), jnp.int32))
+    return geo, coef, bnd, st, _Cfg3(breaking=breaking, reduction=reduction)
+
+
+def time_variant_3d(side, precision, reduction, breaking, steps, repeat):
+    from jaxdem.engine.step import step as jax_step
+    geo, coef, bnd, st, cfg = prepare_3d(side, precision, breaking,
+                                         "table" if reduction == "native" else reduction)
+    step = native.step if reduction == "native" else jax_step
+
+    def chunk(s):
+        return jax.lax.scan(lambda s, _: (step(s, geo, coef, bnd, cfg), None), s, None, length=steps)[0]
+
+    t0 = time.perf_counter()
+    exe = jax.jit(chunk, donate_argnums=0).lower(st).compile()
+    compile_s = time.perf_counter() - t0
+    s = exe(st)
+    jax.block_until_ready(s)
+    if reduction == "native":
+        native.kernel_stats(reset=True)
+    best, cpu_best = float("inf"), float("inf")
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        s = exe(s)
+        jax.block_until_ready(s)
+        best = min(best, time.perf_counter() - w0)
+        cpu_best = min(cpu_best, time.process_time() - c0)
+    assert bool(jnp.isfinite(s.u).all()), "benchmark run went non-finite"
+    kernel_us = float("nan")
+    if reduction == "native":
+        sec, calls = native.kernel_stats()
+        kernel_us = 1e6 * sec / max(calls, 1)
+    per = steps * geo.n_bonds
+    return dict(us_step=1e6 * best / steps, ns_bond_step=1e9 * best / per, cpu_ns=1e9 * cpu_best / per,
+                cpu_util=cpu_best / best, compile_s=compile_s, kernel_us=kernel_us,
+                n_de=geo.n_particles, n_bonds=geo.n_bonds)
+
+
+def main_3d(a):
+    from jaxdem import dims
+    print(f"{'sample':>10} {'DE':>7} {'bonds':>7} {'precision':9} {'reduction':12} {'brk':3} "
+          f"{'µs/step':>9} {'ns/bond-step':>12} {'cpu ns':>7} {'cpu_util':>8} {'compile s':>9} "
+          f"{'kernel µs':>9}", flush=True)
+    for side in a.side:
+        for prec, red, brk in itertools.product(a.precision, a.reduction, a.breaking):
+            if red != "native" and 3 not in dims.DIMS:
+                print(f"{'cubic' + str(side):>10} (the JAX engine has no 3D step yet: {red} skipped)")
+                continue
+            r = time_variant_3d(side, prec, red, brk == "on", a.steps, a.repeat)
+            print(f"{'cubic' + str(side):>10} {r['n_de']:7d} {r['n_bonds']:7d} {prec:9} {red:12} "
+                  f"{brk:3} {r['us_step']:9.1f} {r['ns_bond_step']:12.2f} {r['cpu_ns']:7.2f} "
+                  f"{r['cpu_util']:8.2f} {r['compile_s']:9.2f} {r['kernel_us']:9.1f}", flush=True)
+
+
 def skips(repeat=3, parts=("stride", "field", "static", "early", "batch", "snapshots")):
     """Savings of the static switches of a scene (docs/performance.md §3), on the embedded
     porous sample (2 031 DE, 6 090 bonds) and the 26k lattice. Prints one line per switch."""
@@ -231,7 +364,18 @@ def main(argv=None):
     p.add_argument("--skips", nargs="*", default=None,
                    help="measure the savings of the scene switches instead (docs §3): "
                         "stride field static early batch snapshots (default all)")
+    p.add_argument("--dim", type=int, default=2, choices=[2, 3],
+                   help="3: the 3D cubic lattice (--side) instead of the 2D samples")
+    p.add_argument("--side", nargs="+", type=int, default=[46],
+                   help="3D lattice side n (n³ DE, ≈ 3n³ bonds); --dim 3 only")
     a = p.parse_args(argv)
+    if a.dim == 3:
+        print(f"jax {jax.__version__} on {jax.devices()[0].device_kind} ({os.cpu_count()} cores)")
+        if "--reduction" not in (sys.argv if argv is None else argv):
+            a.reduction = ["native", "table"]
+        main_3d(a)
+        print("reproduce: python bench/step.py " + " ".join(sys.argv[1:] if argv is None else argv))
+        return
     if a.skips is not None:
         skips(parts=a.skips or ("stride", "field", "static", "early", "batch", "snapshots"))
         return
