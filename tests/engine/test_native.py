@@ -281,14 +281,9 @@ def test_a_new_coefficient_field_is_refused():
 
 @pytest.mark.native
 def test_other_dimensions_and_other_refusals():
-    """3D is implemented (tests/engine/test_native3d.py) but needs k_twist; 4D, float16
-    and a prescribed axis beyond the dimension are refused."""
+    """3D is implemented (tests/engine/test_native3d.py); 4D, float16 and a prescribed
+    axis beyond the dimension are refused."""
     geo, coef, cfg, b, st = _small()
-    geo3 = dataclasses.replace(geo, x0=jnp.zeros((geo.n_particles, 3)),
-                               d0=jnp.zeros((geo.n_bonds, 3)))
-    assert geo3.dim == 3
-    with pytest.raises(native.NativeUnavailable, match="k_twist"):
-        native.check(geo3, coef, cfg, b)  # a 2D Coef has no torsion stiffness
     geo4 = dataclasses.replace(geo, x0=jnp.zeros((geo.n_particles, 4)))
     with pytest.raises(native.NativeUnavailable, match="4D"):
         native.check(geo4, coef, cfg, b)

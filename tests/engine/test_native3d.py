@@ -27,6 +27,7 @@ from jaxdem.engine.state import Geometry, State, bond_table, pytree_dataclass
 pytestmark = pytest.mark.native
 RNG = np.random.default_rng(3)
 DRIVE = 5e-4  # velocity of the pulled face (internal units)
+_END_LOADS = jax.vmap(three.end_loads)  # −∇U of each bond by autodiff (the oracle)
 E_B, NU_B, RB, RHO = 0.02865, 0.3, 0.3, 1.0  # internal units
 
 
@@ -105,7 +106,7 @@ def _disjoint(m, du_scale, max_angle, dtype=jnp.float64):
 def _reference_forces(u, q, geo, coef, n, intact=None):
     """Autodiff loads of every (intact) bond, summed onto the DEs."""
     du = u[geo.j] - u[geo.i]
-    L = three.bond_end_loads(geo.d0, du, q[geo.i], q[geo.j], coef.k_axial, coef.k_twist, coef.k_bend)
+    L = _END_LOADS(geo.d0, du, q[geo.i], q[geo.j], coef.k_axial, coef.k_twist, coef.k_bend)
     if intact is not None:
         L = jnp.where(intact[:, None], L, 0.0)
     ids = jnp.concatenate([geo.i, geo.j])
@@ -251,7 +252,7 @@ def test_energy_pass_is_the_law_energy():
     u = jnp.asarray(0.05 * RNG.normal(size=(len(x0), 3)))
     q = jnp.asarray(_unit_quats(len(x0), 0.5))
     intact = jnp.asarray(RNG.uniform(size=len(pairs)) > 0.2)
-    U = three.bond_energy(geo.d0, u[geo.j] - u[geo.i], q[geo.i], q[geo.j], coef.k_axial,
+    U = jax.vmap(three.energy)(geo.d0, u[geo.j] - u[geo.i], q[geo.i], q[geo.j], coef.k_axial,
                           coef.k_twist, coef.k_bend)
     ref = float(jnp.sum(jnp.where(intact, U, 0.0)))
     assert float(native.strain_energy(u, q, intact, geo, coef)) == pytest.approx(ref, rel=1e-12)
