@@ -115,6 +115,7 @@ def _reference_forces(u, q, geo, coef, n, intact=None):
     return f, tau, L
 
 
+@jax.jit
 def _reference_sigma(u, q, geo, coef):
     du = u[geo.j] - u[geo.i]
     N, T, Mi, Mj = jax.vmap(three.generalised_loads)(geo.d0, du, q[geo.i], q[geo.j],
@@ -313,7 +314,7 @@ def test_step_matches_the_reference_step_through_fracture():
     cfg = _Cfg(breaking=True)
     st = dataclasses.replace(st, f=_reference_forces(st.u, st.rot, geo, coef, n=geo.n_particles)[0],
                              tau=_reference_forces(st.u, st.rot, geo, coef, n=geo.n_particles)[1])
-    end = _run(_reference_step, st, geo, coef, b, cfg, 300)  # unbroken: σ_eq at the end
+    end = _run(native.step, st, geo, coef, b, cfg, 300)  # unbroken: σ_eq at the end
     sig = np.asarray(_reference_sigma(end.u, end.rot, geo, coef))
     coef = dataclasses.replace(coef, strength=jnp.asarray(float(np.quantile(sig, 0.9))))
     a = _run(_reference_step, st, geo, coef, b, cfg, 300)
