@@ -207,7 +207,7 @@ def test_breaking_and_strength_scale_break_the_same_bonds():
     m = len(pairs)
     s_b = RNG.uniform(0.5, 1.5, m)
     s_b[::17] = 0.0  # pre-existing cracks
-    geo = _geometry(x0, pairs)
+    geo = _geometry(x0, pairs, strength_scale=np.ones(m))  # one pytree shape: one compile
     geo_s = _geometry(x0, pairs, strength_scale=s_b)
     u = 0.02 * RNG.normal(size=(len(x0), 3))
     q = _unit_quats(len(x0), 0.05)
