@@ -2,7 +2,7 @@
 
     "jax"     `jaxdem.engine.step.step`, pure JAX: any device, any dimension, every
               reduction, differentiable.
-    "native"  `jaxdem.engine.native.step`: the same step as one compiled CPU kernel (2D);
+    "native"  `jaxdem.engine.native.step`: the same step as one compiled CPU kernel (2D and 3D);
               derivatives through the JAX step; refuses what it does not implement.
     "auto"    "native" where JAX runs on the CPU and the kernel builds, else "jax".
 

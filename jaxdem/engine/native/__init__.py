@@ -7,7 +7,9 @@ prescribed DOFs) in one call; `particle_forces` is the force pass alone, as
 kernel runs 3–5× faster than the JAX path on CPU (docs/performance.md §1): each bond's
 intermediates stay in registers, the law loop is vectorised, and every phase is split
 over the cores by a small spinning thread pool (beam_kernel.cc). Results do not depend
-on the number of threads. Derivatives (jvp, grad) use the JAX step (`custom_jvp`), so
+on the number of threads. 2D and 3D (quaternion orientations, the corotated-frame law
+of jaxdem.dims.three with its exact gradient written out, DESIGN §7; per-bond
+`strength_scale` in both). Derivatives (jvp, grad) use the JAX step (`custom_jvp`), so
 the kernel must compute exactly what the JAX step computes: `check` refuses, with
 `NativeUnavailable`, every configuration, coefficient field, boundary or dimension the
 kernel does not implement. Under `vmap` every operand is broadcast to the batch and the

@@ -10,6 +10,9 @@
 // chunks over the caller and a small pool of spinning workers (class Pool); the chunks
 // change who computes an entry, never how, so results do not depend on the threads.
 //
+// The 3D step (jaxdem.dims.three: quaternions, corotated frame, torsion) is the second
+// half of this file: same phases and pool, its law on explicit vector lanes.
+//
 // Built at first use by jaxdem/engine/native/__init__.py (g++ -O3 -march=native).
 #include <algorithm>
 #include <atomic>
