@@ -185,8 +185,8 @@ def test_float32_keeps_the_signal_of_small_motions(du_scale, max_angle):
                                    if jnp.issubdtype(x.dtype, jnp.floating) else x, geo64)
     err64, _ = _per_bond_error(u, q, geo64, _coef(geo64))
     err32, _ = _per_bond_error(u, q, geo32, _coef(geo32, jnp.float32))
-    # float32's own input rounding (d0, C0) bounds it; measured ≤ 5e-6 here
-    assert err32.max() < 3e-5, (err32.max(), np.median(err32))
+    # float32's own rounding of d0, C0 bounds it; measured ≤ 7e-7 (median 1e-7)
+    assert err32.max() < 3e-6, (err32.max(), np.median(err32))
     assert err64.max() < 1e-9
 
 
