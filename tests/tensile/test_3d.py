@@ -128,3 +128,19 @@ def test_3d_field_plot_is_a_slice_with_the_cracks(tmp_path):
     assert ax.get_xlabel().startswith("y") and ax.get_ylabel().startswith("z")  # normal to x
     plot_run.save(ax, tmp_path / "f.png")
     assert (tmp_path / "f.png").stat().st_size > 0
+
+
+def test_3d_time_step_limits():
+    """Δt_c (eq. 8, three terms) and the exact limit 2/ω_max of the 6-DOF lattice of the
+    embedded 3D sample (0.90 Δt_c): the default 0.15 Δt_c is well inside it, a fraction
+    beyond 0.95 of it is refused before anything runs."""
+    from jaxdem.statics import stability
+    s = io.read_sample(defaults.sample_path("dense3d"))
+    E, lam, rho = defaults.BEAM_YOUNG, defaults.BEAM_RADIUS_RATIO, s.de_density
+    dtc = stability.critical_dt(s, E, lam, rho)
+    limit = stability.stability_limit(s, E, lam, rho)
+    assert 0.15 * dtc < 0.5 * limit and limit < 2.0 * dtc
+    fraction = 0.97 * limit / dtc  # below Δt_c, beyond 0.95 × 2/ω_max
+    assert fraction < 1.0
+    with pytest.raises(stability.TimeStepError, match="exceeds the stability limit"):
+        stability.time_step(s, E, lam, rho, fraction=fraction)
