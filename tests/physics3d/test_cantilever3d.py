@@ -25,7 +25,7 @@ E_B, NU_B, LAM, R = 2865e9, 0.3, 0.3, 3.3e-9
 RB = LAM * R
 AREA, INERTIA = np.pi * RB**2, np.pi * RB**4 / 4
 G_B, J_T = E_B / (2 * (1 + NU_B)), 2 * INERTIA
-N = 9  # spheres
+N = 13  # spheres (12 beams: the bond count of the lattice stars, one compiled element)
 L = (N - 1) * 2 * R  # cantilever length: the sum of the L0
 RTOL = 1e-10
 
