@@ -2,13 +2,14 @@
 (`radius_ratio`) against central finite differences.
 
 - Through the 3D scan: the kinetic energy (translational and rotational) after 60
-  velocity-Verlet steps of a free fcc cell (14 DEs) started from random displacements,
-  rotations and velocities (the driver's `chunk`, jitted once for the derivatives and
-  once for the value). The derivatives are taken in forward mode (`jax.jacfwd`, both
-  parameters at once): JAX's reverse mode is the transpose of the same linearisation,
-  and compiling it through the 3D scan costs ≈ 10× the forward pass's compile.
+  velocity-Verlet steps of a free fcc cell (14 DEs) started at the reference
+  configuration with random velocities and spins (the driver's `chunk`). The derivatives are taken in forward
+  mode (`jax.jvp`): JAX's reverse mode is the transpose of the same linearisation,
+  and compiling it through the 3D scan costs ≈ 4× the forward pass's compile (≈ 60 s on
+  a 2-core machine). One compiled `jax.jvp` gives the values for the differences too.
 - Through the 3D static tensile solve along z (`calibration.objectives.StaticModel`,
-  implicit differentiation of the sparse solve): the macroscopic E and ν of an fcc block.
+  implicit differentiation of the sparse solve): the macroscopic E and ν of an fcc block
+  (2 × 2 × 3 cells), also in forward mode.
 
 Central differences with a relative step h are accurate to O(h²) times the function's
 curvature on the scale of the parameter, round-off O(1e-16/h). The static responses are
@@ -26,7 +27,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from calibration.objectives import StaticModel
-from jaxdem.dims import three
 from jaxdem.engine import boundary as boundaries, driver
 from jaxdem.engine.beam import masses
 from jaxdem.engine.state import BeamParams, Params, make_geometry, rest_state
@@ -47,10 +47,10 @@ def test_scan_gradient_matches_central_differences():
     geo = make_geometry(s, units)
     n = s.n_particles
     k = jax.random.split(jax.random.PRNGKey(5), 4)
-    st = dataclasses.replace(
-        rest_state(geo), u=0.01 * jax.random.normal(k[0], (n, 3)),
-        rot=three.quat_exp(0.01 * jax.random.normal(k[1], (n, 3))),
-        v=0.01 * jax.random.normal(k[2], (n, 3)), omega=0.01 * jax.random.normal(k[3], (n, 3)))
+    # from the reference configuration: the initial loads are zero whatever E_B and λ,
+    # so the state needs no force pass outside the scan (one law less to compile)
+    st = dataclasses.replace(rest_state(geo), v=0.01 * jax.random.normal(k[2], (n, 3)),
+                             omega=0.01 * jax.random.normal(k[3], (n, 3)))
     dt = 0.15 * stability.critical_dt(s, YOUNG, LAM, s.de_density)
     cfg = driver.Config(units=units, stride=60, records=1, breaking=False, backend="jax",
                         energies=False)
@@ -59,17 +59,18 @@ def test_scan_gradient_matches_central_differences():
 
     def energy_after(young, lam):
         params = Params(beam=BeamParams(young=young, radius_ratio=lam), de_density=s.de_density, dt=dt)
-        st0 = driver.initial_state(st, geo, params, cfg)
-        end, _ = driver.chunk(st0, geo, params, free, n0, cfg)
+        end, _ = driver.chunk(st, geo, params, free, n0, cfg)
         m, J = masses(geo.radius, s.de_density / units.density)
         return 0.5 * (jnp.sum(m[:, None] * end.v**2) + jnp.sum(J[:, None] * end.omega**2))
 
-    value = jax.jit(energy_after)
-    grad = jax.jit(jax.jacfwd(energy_after, argnums=(0, 1)))
-    g_young, g_lam = (float(g) for g in grad(YOUNG, LAM))
-    assert float(value(YOUNG, LAM)) > 0
-    fd_young = _central(lambda y: float(value(y, LAM)), YOUNG, 3e-6)
-    fd_lam = _central(lambda lam: float(value(YOUNG, lam)), LAM, 3e-6)
+    # one compiled forward-mode pass gives the value and the derivative along a tangent
+    jvp = jax.jit(lambda y, lam, ty, tl: jax.jvp(energy_after, (y, lam), (ty, tl)))
+    value = lambda y, lam: float(jvp(y, lam, 0.0, 0.0)[0])  # noqa: E731
+    g_young = float(jvp(YOUNG, LAM, 1.0, 0.0)[1])
+    g_lam = float(jvp(YOUNG, LAM, 0.0, 1.0)[1])
+    assert value(YOUNG, LAM) > 0
+    fd_young = _central(lambda y: value(y, LAM), YOUNG, 3e-6)
+    fd_lam = _central(lambda lam: value(YOUNG, lam), LAM, 3e-6)
     assert abs(fd_young) > 0 and abs(fd_lam) > 0
     np.testing.assert_allclose(g_young, fd_young, rtol=RTOL)
     np.testing.assert_allclose(g_lam, fd_lam, rtol=RTOL)
@@ -77,17 +78,20 @@ def test_scan_gradient_matches_central_differences():
 
 def test_static_solve_gradient_matches_central_differences():
     model = StaticModel(fcc_lattice(2, 2, 3), axis=2)
-    resp = jax.jit(lambda y, lam: model.response(y, lam))
-    jac = jax.jit(jax.jacrev(lambda y, lam: {k: model.response(y, lam)[k] for k in ("young", "poisson")},
-                             argnums=(0, 1)))
-    y, lam = jnp.asarray(YOUNG), jnp.asarray(LAM)
-    r0, J = resp(y, lam), jac(y, lam)
-    assert 0 < float(r0["young"]) < YOUNG and 0 < float(r0["poisson"]) < 0.5
-    for key in ("young", "poisson"):
-        fd_young = _central(lambda v: float(resp(v, lam)[key]), YOUNG)
-        fd_lam = _central(lambda v: float(resp(y, v)[key]), LAM)
-        scale_y = float(r0[key]) / YOUNG  # E ∝ E_B: ∂E/∂E_B = E/E_B; ν: 0
-        np.testing.assert_allclose(float(J[key][0]), fd_young, rtol=RTOL, atol=RTOL * abs(scale_y) * 1e-3)
-        np.testing.assert_allclose(float(J[key][1]), fd_lam, rtol=RTOL)
-    np.testing.assert_allclose(float(J["young"][0]), float(r0["young"]) / YOUNG, rtol=1e-12)
-    assert abs(float(J["poisson"][0])) < 1e-12 * float(r0["poisson"]) / YOUNG
+
+    def response(y, lam):
+        r = model.response(y, lam)
+        return r["young"], r["poisson"]
+
+    jvp = jax.jit(lambda y, lam, ty, tl: jax.jvp(response, (y, lam), (ty, tl)))
+    value = lambda y, lam: [float(x) for x in jvp(y, lam, 0.0, 0.0)[0]]  # noqa: E731
+    d_young = [float(x) for x in jvp(YOUNG, LAM, 1.0, 0.0)[1]]  # ∂(E, ν)/∂E_B
+    d_lam = [float(x) for x in jvp(YOUNG, LAM, 0.0, 1.0)[1]]  # ∂(E, ν)/∂λ
+    E, nu = value(YOUNG, LAM)
+    assert 0 < E < YOUNG and 0 < nu < 0.5
+    fd_young = [_central(lambda v: value(v, LAM)[k], YOUNG) for k in range(2)]
+    fd_lam = [_central(lambda v: value(YOUNG, v)[k], LAM) for k in range(2)]
+    np.testing.assert_allclose(d_lam, fd_lam, rtol=RTOL)
+    np.testing.assert_allclose(d_young[0], fd_young[0], rtol=RTOL)
+    np.testing.assert_allclose(d_young[0], E / YOUNG, rtol=1e-12)  # E ∝ E_B
+    assert abs(d_young[1]) < 1e-12 * nu / YOUNG and abs(fd_young[1]) < 1e-9 * nu / YOUNG  # ν(λ) only

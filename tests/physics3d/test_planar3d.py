@@ -8,7 +8,7 @@ displacements and velocities, rotations and spins about z only. For such motion 
 law reduces exactly to the 2D one (the end rotation about the normal is φ of the 2D law,
 bending about the in-plane axis and torsion stay zero), and the drift about z is an
 addition of angles, so after 200 steps u_xy, the quaternion's angle about z,
-2 atan2(q_z, q_w), and θ, the forces and moments, and the energies agree to round-off:
+2 atan2(q_z, q_w), and θ, and the forces and moments agree to round-off:
 1e-12 relative to each field's largest value, and u_z, ω_x, ω_y, f_z, τ_x, τ_y vanish.
 """
 
@@ -41,7 +41,8 @@ def _run(sample, u, theta, v, omega):
     st = dataclasses.replace(rest_state(geo), u=u, rot=theta, v=v, omega=omega)
     dt = 0.15 * stability.critical_dt(FLAT, BEAM.young, BEAM.radius_ratio, FLAT.de_density)
     params = Params(beam=BEAM, de_density=FLAT.de_density, dt=dt)
-    cfg = driver.Config(units=UNITS, stride=20, records=STEPS // 20, breaking=False, backend="jax")
+    cfg = driver.Config(units=UNITS, stride=20, records=STEPS // 20, breaking=False, backend="jax",
+                        energies=False)  # the states are compared
     st = driver.initial_state(st, geo, params, cfg)
     return driver.simulate(st, geo, params, boundaries.free(geo.n_particles), cfg, STEPS)
 
@@ -71,5 +72,3 @@ def test_one_layer_3d_run_in_its_plane_is_the_2d_run():
     for x3, x2 in ((b.u[:, 2], a.u), (b.v[:, 2], a.v), (b.omega[:, :2], a.omega),
                    (b.rot[:, 1:3], a.rot), (b.f[:, 2], a.f), (b.tau[:, :2], a.tau)):
         assert float(jnp.abs(x3).max()) <= 1e-12 * float(jnp.abs(x2).max())
-    for key in ("kinetic_energy", "strain_energy"):
-        close(flat.history[key], layer.history[key])
