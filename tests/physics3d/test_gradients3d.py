@@ -25,16 +25,19 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from calibration.objectives import StaticModel
 from jaxdem.engine import boundary as boundaries, driver
-from jaxdem.engine.beam import masses
+from jaxdem.dims import three
+from jaxdem.engine.beam import equivalent_stress, masses, section
 from jaxdem.engine.state import BeamParams, Params, make_geometry, rest_state
 from jaxdem.sample import fcc_lattice
 from jaxdem.statics import stability
+from jaxdem.tensile import static
 from jaxdem.units import Units
 
-YOUNG, LAM, RTOL = 2865e9, 0.3, 1e-6
+YOUNG, LAM, NU_B, RTOL = 2865e9, 0.3, 0.3, 1e-6
 
 
 def _central(f, x, h=1e-4):
@@ -76,8 +79,15 @@ def test_scan_gradient_matches_central_differences():
     np.testing.assert_allclose(g_lam, fd_lam, rtol=RTOL)
 
 
-def test_static_solve_gradient_matches_central_differences():
-    model = StaticModel(fcc_lattice(2, 2, 3), axis=2)
+BLOCK = fcc_lattice(2, 2, 3)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return StaticModel(BLOCK, axis=2, poisson=NU_B)
+
+
+def test_static_solve_gradient_matches_central_differences(model):
 
     def response(y, lam):
         r = model.response(y, lam)
@@ -95,3 +105,25 @@ def test_static_solve_gradient_matches_central_differences():
     np.testing.assert_allclose(d_young[0], fd_young[0], rtol=RTOL)
     np.testing.assert_allclose(d_young[0], E / YOUNG, rtol=1e-12)  # E ∝ E_B
     assert abs(d_young[1]) < 1e-12 * nu / YOUNG and abs(fd_young[1]) < 1e-9 * nu / YOUNG  # ν(λ) only
+
+
+def test_static_first_failure_surrogate_is_the_3d_failure_criterion(model):
+    """σ_1/σ_B^f = σ̄/max_b σ_eq,b of the static model equals the engine's criterion (the
+    3D generalised loads N, T, M_k of `jaxdem.dims.three`, bending magnitude and torsion
+    in σ_eq) evaluated on the static solution at ε = 1e-8 (linear to 1e-8), rtol 1e-6."""
+    eps = 1e-8
+    res = static.tensile(BLOCK, YOUNG, LAM, strain=eps, axis="z", poisson=NU_B)
+    rb, A, I = (float(x) for x in section(LAM, BLOCK.mean_radius))
+    p = BLOCK.pairs
+    d0 = BLOCK.position[p[:, 1]] - BLOCK.position[p[:, 0]]
+    L0 = np.linalg.norm(d0, axis=1)
+    du = res.displacement[p[:, 1]] - res.displacement[p[:, 0]]
+    q = three.quat_exp(jnp.asarray(res.rotation))
+    N, T, Mi, Mj = jax.jit(jax.vmap(three.generalised_loads))(
+        jnp.asarray(d0), jnp.asarray(du), q[p[:, 0]], q[p[:, 1]], YOUNG * A / L0,
+        YOUNG * I / ((1 + NU_B) * L0), 2 * YOUNG * I / L0)
+    M = jnp.maximum(jnp.linalg.norm(Mi, axis=1), jnp.linalg.norm(Mj, axis=1))
+    s_eq = equivalent_stress(N, M, A, I, rb, T, 2 * I)
+    assert float(jnp.abs(T).max()) > 0 and float(M.max()) > 0  # torsion and bending act
+    expect = res.young * eps / float(s_eq.max())
+    np.testing.assert_allclose(model.evaluate(YOUNG, LAM)["strength_ratio"], expect, rtol=1e-6)
