@@ -20,6 +20,7 @@ import numpy as np
 
 from jaxdem.dims import three
 from jaxdem.engine import boundary as boundaries, driver
+from jaxdem.engine.beam import coefficients
 from jaxdem.engine.state import BeamParams, Params, make_geometry, rest_state
 from jaxdem.sample import triangular_lattice
 from jaxdem.sample.base import Sample
@@ -45,6 +46,17 @@ def _run(sample, u, theta, v, omega):
                         energies=False)  # the states are compared
     st = driver.initial_state(st, geo, params, cfg)
     return driver.simulate(st, geo, params, boundaries.free(geo.n_particles), cfg, STEPS)
+
+
+def test_both_dimensions_give_a_de_the_mass_and_inertia_of_a_sphere():
+    """m = ρ_DE 4/3 π r³, J = 0.4 m r² in 2D and 3D alike (no disk masses in 2D)."""
+    params = Params(beam=BEAM, de_density=FLAT.de_density, dt=1.0)
+    for s in (FLAT, LAYER):
+        c = coefficients(params, make_geometry(s, UNITS), UNITS, jnp.float64)
+        m = FLAT.de_density * 4.0 / 3.0 * np.pi * FLAT.radius**3
+        np.testing.assert_allclose(np.asarray(c.mass) * UNITS.mass, m, rtol=1e-14)
+        np.testing.assert_allclose(np.asarray(c.inertia) * UNITS.mass * UNITS.length**2,
+                                   0.4 * m * FLAT.radius**2, rtol=1e-14)
 
 
 def test_one_layer_3d_run_in_its_plane_is_the_2d_run():
