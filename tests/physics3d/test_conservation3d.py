@@ -20,7 +20,6 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 from jaxdem.dims import three
 from jaxdem.engine import boundary as boundaries, driver
