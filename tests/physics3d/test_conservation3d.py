@@ -22,20 +22,23 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxdem.dims import three
-from jaxdem.engine import boundary as boundaries, driver
+from jaxdem.engine import boundary as boundaries, driver, native
 from jaxdem.engine.beam import coefficients
 from jaxdem.engine.state import BeamParams, Params, make_geometry, rest_state
 from jaxdem.sample import fcc_lattice
 from jaxdem.statics import stability
 from jaxdem.units import Units
 
+NATIVE = native.available()
 BEAM = BeamParams()
 SAMPLE = fcc_lattice(2, 2, 2)
 UNITS = Units.for_sample(SAMPLE.mean_radius, SAMPLE.de_density)
 GEO = make_geometry(SAMPLE, UNITS)
 DTC = stability.critical_dt(SAMPLE, BEAM.young, BEAM.radius_ratio, SAMPLE.de_density)
 STRIDE, RECORDS = 4, 50  # one compiled chunk of 200 steps for every run here
-CFG = driver.Config(units=UNITS, stride=STRIDE, records=RECORDS, breaking=False, backend="jax")
+CFGS = {b: driver.Config(units=UNITS, stride=STRIDE, records=RECORDS, breaking=False, backend=b)
+        for b in ("jax", "native")} if NATIVE else {
+    "jax": driver.Config(units=UNITS, stride=STRIDE, records=RECORDS, breaking=False, backend="jax")}
 FREE = boundaries.free(GEO.n_particles)
 
 
@@ -49,11 +52,12 @@ def _initial(seed=0, amp=0.01):
         v=0.01 * jax.random.normal(k[2], (n, 3)), omega=0.01 * jax.random.normal(k[3], (n, 3)))
 
 
-def _run(fraction, n_chunks, seed=0):
+def _run(fraction, n_chunks, backend, seed=0):
     params = Params(beam=BEAM, de_density=SAMPLE.de_density, dt=fraction * DTC)
-    st = driver.initial_state(_initial(seed), GEO, params, CFG)
+    cfg = CFGS[backend]
+    st = driver.initial_state(_initial(seed), GEO, params, cfg)
     run = jax.tree_util.tree_map(jnp.copy, st)  # the chunk donates its input state
-    tr = driver.simulate(run, GEO, params, FREE, CFG, max_steps=n_chunks * STRIDE * RECORDS)
+    tr = driver.simulate(run, GEO, params, FREE, cfg, max_steps=n_chunks * STRIDE * RECORDS)
     assert tr.n_steps == n_chunks * STRIDE * RECORDS
     return st, tr, params
 
@@ -65,8 +69,8 @@ def _momenta(st, coef):
     return p, ell
 
 
-def test_linear_and_angular_momentum_are_conserved():
-    st0, tr, params = _run(0.15, 2)  # 400 steps
+def test_linear_and_angular_momentum_are_conserved(backend):
+    st0, tr, params = _run(0.15, 2, backend)  # 400 steps
     assert tr.n_steps >= 300
     coef = coefficients(params, GEO, UNITS, jnp.float64)
     p0, l0 = _momenta(st0, coef)
@@ -77,10 +81,10 @@ def test_linear_and_angular_momentum_are_conserved():
     assert float(jnp.abs(l1 - l0).max()) < 1e-12 * scale * float(jnp.abs(GEO.x0).max())
 
 
-def _energy_error(fraction, n_chunks):
-    st0, tr, params = _run(fraction, n_chunks)
+def _energy_error(fraction, n_chunks, backend):
+    st0, tr, params = _run(fraction, n_chunks, backend)
     coef = coefficients(params, GEO, UNITS, jnp.float64)
-    m0 = driver.measure(st0, GEO, coef, FREE, CFG, jnp.asarray(float(GEO.n_bonds)))
+    m0 = driver.measure(st0, GEO, coef, FREE, CFGS[backend], jnp.asarray(float(GEO.n_bonds)))
     e0 = float(m0["kinetic_energy"] + m0["strain_energy"])
     h = tr.history
     rel = (h["kinetic_energy"] + h["strain_energy"]) / e0 - 1.0
@@ -88,12 +92,12 @@ def _energy_error(fraction, n_chunks):
     return np.abs(rel).max(), rel
 
 
-def test_energy_error_is_second_order_in_dt_without_drift():
+def test_energy_error_is_second_order_in_dt_without_drift(backend):
     fractions = np.array([0.2, 0.1, 0.05])  # same physical time: 200, 400, 800 steps
-    errs = np.array([_energy_error(c, n)[0] for c, n in zip(fractions, (1, 2, 4))])
+    errs = np.array([_energy_error(c, n, backend)[0] for c, n in zip(fractions, (1, 2, 4))])
     slope = np.polyfit(np.log(fractions), np.log(errs), 1)[0]
     assert 1.8 < slope < 2.2, (slope, errs)
-    _, rel = _energy_error(0.1, 8)  # 1600 steps
+    _, rel = _energy_error(0.1, 8, backend)  # 1600 steps
     half = rel.size // 2
     assert np.abs(rel[half:]).max() < 1.5 * np.abs(rel[:half]).max()
     assert abs(rel[half:].mean() - rel[:half].mean()) < 0.2 * np.abs(rel).max()

@@ -37,12 +37,12 @@ UNITS = Units.for_sample(FLAT.mean_radius, FLAT.de_density)
 STEPS = 200
 
 
-def _run(sample, u, theta, v, omega):
+def _run(sample, u, theta, v, omega, backend):
     geo = make_geometry(sample, UNITS)
     st = dataclasses.replace(rest_state(geo), u=u, rot=theta, v=v, omega=omega)
     dt = 0.15 * stability.critical_dt(FLAT, BEAM.young, BEAM.radius_ratio, FLAT.de_density)
     params = Params(beam=BEAM, de_density=FLAT.de_density, dt=dt)
-    cfg = driver.Config(units=UNITS, stride=20, records=STEPS // 20, breaking=False, backend="jax",
+    cfg = driver.Config(units=UNITS, stride=20, records=STEPS // 20, breaking=False, backend=backend,
                         energies=False)  # the states are compared
     st = driver.initial_state(st, geo, params, cfg)
     return driver.simulate(st, geo, params, boundaries.free(geo.n_particles), cfg, STEPS)
@@ -59,15 +59,15 @@ def test_both_dimensions_give_a_de_the_mass_and_inertia_of_a_sphere():
                                    0.4 * m * FLAT.radius**2, rtol=1e-14)
 
 
-def test_one_layer_3d_run_in_its_plane_is_the_2d_run():
+def test_one_layer_3d_run_in_its_plane_is_the_2d_run(backend):
     n = FLAT.n_particles
     k = jax.random.split(jax.random.PRNGKey(3), 4)
     u, v = 0.02 * jax.random.normal(k[0], (n, 2)), 0.01 * jax.random.normal(k[1], (n, 2))
     theta, omega = 0.02 * jax.random.normal(k[2], (n,)), 0.01 * jax.random.normal(k[3], (n,))
-    flat = _run(FLAT, u, theta, v, omega)
+    flat = _run(FLAT, u, theta, v, omega, backend)
     pad = lambda a: jnp.concatenate([a, jnp.zeros((n, 1))], axis=1)  # noqa: E731
     z = lambda a: jnp.concatenate([jnp.zeros((n, 2)), a[:, None]], axis=1)  # noqa: E731
-    layer = _run(LAYER, pad(u), three.quat_exp(z(theta)), pad(v), z(omega))
+    layer = _run(LAYER, pad(u), three.quat_exp(z(theta)), pad(v), z(omega), backend)
     a, b = flat.state, layer.state
     assert int(b.step) == STEPS and float(jnp.abs(a.u - u).max()) > 1e-3  # it moved
 

@@ -9,6 +9,8 @@ the axial force of a beam at unit strain (internal units), i.e. the loads of a s
 1e-12; U ≤ 1e-24 k_A L0² per bond.
 """
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -16,7 +18,7 @@ import pytest
 
 from jaxdem import defaults, io
 from jaxdem.dims import three
-from jaxdem.engine import forces
+from jaxdem.engine import backends
 from jaxdem.engine.beam import coefficients
 from jaxdem.engine.state import BeamParams, Params, make_geometry
 from jaxdem.units import Units
@@ -29,14 +31,14 @@ COEF = coefficients(Params(beam=BeamParams(), de_density=SAMPLE.de_density, dt=1
 INTACT = jnp.ones((GEO.n_bonds,), bool)
 
 
-@jax.jit
-def _loads(u, q):
-    f, tau, _ = forces.particle_forces(u, q, INTACT, GEO, COEF, False)
-    return f, tau, forces.strain_energy(u, q, INTACT, GEO, COEF)
+@functools.partial(jax.jit, static_argnames="backend")
+def _loads(u, q, backend):
+    f, tau, _ = backends.forces_fn(backend)(u, q, INTACT, GEO, COEF, False)
+    return f, tau, backends.energy_fn(backend)(u, q, INTACT, GEO, COEF)
 
 
 @pytest.mark.parametrize("angle", [0.4, 2.5, np.pi, 4.0, 2 * np.pi + 1.0])
-def test_rigid_rotation_of_the_whole_sample_gives_no_load(angle):
+def test_rigid_rotation_of_the_whole_sample_gives_no_load(angle, backend):
     rng = np.random.default_rng(int(angle * 100))
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
@@ -46,7 +48,7 @@ def test_rigid_rotation_of_the_whole_sample_gives_no_load(angle):
     c = x0.mean(0) + rng.normal(size=3)  # any centre
     shift = rng.normal(size=3) * 3.0  # and any translation (internal units: r̄)
     u = (x0 - c) @ R.T + c + shift - x0
-    f, tau, U = _loads(jnp.asarray(u), jnp.broadcast_to(q, (GEO.n_particles, 4)))
+    f, tau, U = _loads(jnp.asarray(u), jnp.broadcast_to(q, (GEO.n_particles, 4)), backend)
     scale = float(COEF.EA)  # k_A L0: a beam's axial force at unit strain
     L0 = float(np.max(np.asarray(GEO.L0)))
     assert float(jnp.abs(f).max()) < 1e-12 * scale

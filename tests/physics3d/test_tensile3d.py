@@ -15,9 +15,9 @@ BLOCK = fcc_lattice(2, 2, 3)
 
 
 @pytest.mark.parametrize("protocol", ["quasistatic", "static"])
-def test_slow_dynamic_modulus_along_z_is_the_static_modulus(protocol):
+def test_slow_dynamic_modulus_along_z_is_the_static_modulus(protocol, backend):
     r = tensile_test(BLOCK, strain_rate=1e6, protocol=protocol, breaking=False,
-                     max_strain=2.5e-4, axis="z", backend="jax", energies=False)
+                     max_strain=2.5e-4, axis="z", backend=backend, energies=False)
     s = r.scalars
     assert r.config["loading_axis"] == "z" and s["n_steps"] > 1000
     assert abs(s["apparent_modulus"] / s["static_young"] - 1) < 0.01
