@@ -91,17 +91,216 @@ def rigid_pins(sample: Sample, held: np.ndarray, axis: int) -> np.ndarray:
     return np.asarray(pins, dtype=np.int64)
 
 
-def solve(K: sp.spmatrix, fixed: np.ndarray, u: np.ndarray, load: np.ndarray | None = None) -> np.ndarray:
+METHODS = ("auto", "direct", "cg", "amg")
+# Free DOFs from which "auto" solves a 3D system iteratively (docs/performance.md, "3D
+# static solve": at 12.8 k free DOFs the symmetric-mode LU already takes 0.6 s and 7.6 M
+# factor entries, AMG-CG ≈ 0.3 s; beyond ≈ 50 k DE the factor no longer fits in memory).
+# 2D always stays direct: its fill is mild and the 2D results are pinned to the LU.
+ITERATIVE_FROM = 20_000
+RTOL = 1e-12  # relative residual of the scaled system: E, ν within ≤ 1e-9 of the LU (measured)
+NOTES: list = []  # fallbacks taken (e.g. "amg" without pyamg), newest last
+
+
+def solve(K: sp.spmatrix, fixed: np.ndarray, u: np.ndarray, load: np.ndarray | None = None, *,
+          method: str = "auto", sample: Sample | None = None, rtol: float = RTOL) -> np.ndarray:
     """Solve K u = load for the free DOFs, the DOFs where `fixed` holds keeping their
-    values in `u`."""
+    values in `u`.
+
+    method: "direct" (sparse LU: scipy's `spsolve` on K_ff in 2D, as always; in 3D the
+    symmetric-mode LU of the scaled system, `symmetric_lu`, which fills less and keeps
+    the residual at round-off despite the mixed units), "cg" (conjugate gradients, 6×6 (3×3 in 2D) block-Jacobi
+    preconditioner), "amg" (CG preconditioned by pyamg's smoothed aggregation, with the
+    rigid-body modes of `sample` as near-null space; falls back to "cg" with a note in
+    `NOTES` and a warning where pyamg is not installed), or "auto": direct unless
+    `sample` is 3D with at least `ITERATIVE_FROM` free DOFs, then "amg" (or "cg" without
+    pyamg). rtol: relative residual at which the iterative solves stop (in the
+    diagonally scaled system, so translations and rotations weigh alike)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown solve method {method!r}: use one of {', '.join(map(repr, METHODS))}")
     u = np.array(u, dtype=np.float64)
+    fixed = np.asarray(fixed, bool)
     free = np.flatnonzero(~fixed)
-    Kc = K.tocsc()
-    rhs = -(Kc[free][:, np.flatnonzero(fixed)] @ u[fixed])
+    if method == "auto":
+        method = "direct"
+        if sample is not None and sample.dim == 3 and free.size >= ITERATIVE_FROM:
+            method = "amg" if _pyamg() is not None else "cg"
+    if method == "amg" and _pyamg() is None:
+        _note("pyamg is not installed (pip install pyamg, or the 'amg' extra): "
+              "method='amg' falls back to 'cg'")
+        method = "cg"
+    if method == "direct" and (sample is None or sample.dim == 2):
+        Kc = K.tocsc()
+        rhs = -(Kc[free][:, np.flatnonzero(fixed)] @ u[fixed])
+        if load is not None:
+            rhs = rhs + load[free]
+        u[free] = spla.spsolve(Kc[free][:, free].tocsc(), rhs)
+        return u
+    A, b, s = held_system(K, fixed, u, load)
+    if method == "direct":  # 3D: the scaled symmetric LU (docs/performance.md, "3D static solve")
+        return u + np.where(fixed, 0.0, s * symmetric_lu(A).solve(b))
+    block = dims.of(sample.dim).DOFS if sample is not None else 1
+    modes = None
+    if method == "amg" and sample is not None:
+        modes = rigid_modes(sample)
+        modes[fixed] = 0.0
+        modes = modes / s[:, None]  # in the scaled unknowns y = w / s
+    y, info = iterate(A, b, method, block=block, modes=modes, rtol=rtol)
+    if info["converged"] is False:
+        raise RuntimeError(f"{method} did not reach rtol={rtol:g} in {info['iterations']} iterations")
+    return u + np.where(fixed, 0.0, s * y)
+
+
+def _note(msg: str) -> None:
+    import warnings
+
+    NOTES.append(msg)
+    warnings.warn(msg, RuntimeWarning, stacklevel=3)
+
+
+def _pyamg():
+    try:
+        import pyamg
+    except ImportError:
+        return None
+    return pyamg
+
+
+def held_system(K: sp.spmatrix, fixed: np.ndarray, u: np.ndarray, load: np.ndarray | None = None):
+    """(A, b, s): the system A y = b of the free DOFs' correction w = s y (w = 0 on the
+    fixed DOFs), full size so that the per-DE blocks stay whole: K with the fixed rows
+    and columns replaced by the identity, scaled symmetrically by s = diag(·)^(-1/2)
+    (unit diagonal: translations [m] and rotations [rad] weigh alike in the residual)."""
+    K = sp.csr_matrix(K)
+    keep = sp.diags((~fixed).astype(np.float64))
+    b = -(K @ np.where(fixed, u, 0.0))
     if load is not None:
-        rhs = rhs + load[free]
-    u[free] = spla.spsolve(Kc[free][:, free].tocsc(), rhs)
-    return u
+        b = b + load
+    b[fixed] = 0.0
+    A = (keep @ K @ keep + sp.diags(fixed.astype(np.float64))).tocsr()
+    s = 1.0 / np.sqrt(A.diagonal())
+    S = sp.diags(s)
+    return (S @ A @ S).tocsr(), s * b, s
+
+
+def symmetric_lu(A: sp.spmatrix):
+    """SuperLU factor of the scaled SPD system A (`held_system`) in symmetric mode: the
+    minimum-degree ordering of A + Aᵀ and the diagonal pivots (no row interchanges, which
+    an SPD matrix does not need). At 12.8 k free 3D DOFs it holds 2.5× fewer entries than
+    the default COLAMD with partial pivoting and factors 3× faster (measured)."""
+    return spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                     options=dict(SymmetricMode=True))
+
+
+def block_jacobi(A: sp.spmatrix, block: int) -> spla.LinearOperator:
+    """Inverse of the `block` × `block` diagonal blocks of A (one per DE) as an operator."""
+    n = A.shape[0]
+    nb = n // block
+    B = sp.bsr_matrix(A, blocksize=(block, block))
+    diag = np.zeros((nb, block, block))
+    rows = np.repeat(np.arange(nb), np.diff(B.indptr))
+    on = B.indices == rows
+    diag[rows[on]] = B.data[on]
+    inv = np.linalg.inv(diag)
+    return spla.LinearOperator((n, n), matvec=lambda x: np.einsum("bij,bj->bi", inv, x.reshape(nb, block)).ravel(),
+                               dtype=np.float64)
+
+
+def iterate(A: sp.spmatrix, b: np.ndarray, method: str, block: int = 1, modes: np.ndarray | None = None,
+            rtol: float = RTOL, maxiter: int | None = None, jacobi: str = "block"):
+    """Preconditioned CG on the scaled SPD system A y = b: method "cg" (block-Jacobi, or
+    point Jacobi — the identity, A has a unit diagonal — with jacobi="point") or "amg"
+    (pyamg smoothed aggregation on the per-DE blocks, near-null space `modes`).
+    Returns (y, info) with iterations, converged and setup_s / solve_s [s]."""
+    with _one_blas_thread():
+        return _iterate(A, b, method, block, modes, rtol, maxiter, jacobi)
+
+
+def _one_blas_thread():
+    """BLAS limited to one thread where threadpoolctl is installed (the 'amg' extra):
+    pyamg's setup and cycles call BLAS on small blocks and vectors, and OpenBLAS's
+    threads on a loaded 2-core machine made AMG-CG 17× slower (13 k DOFs, measured)."""
+    import contextlib
+
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
+
+
+def _iterate(A, b, method, block, modes, rtol, maxiter, jacobi):
+    import time
+
+    t0 = time.perf_counter()
+    if method == "amg":
+        pyamg = _pyamg()
+        Ab = sp.bsr_matrix(A, blocksize=(block, block)) if block > 1 else sp.csr_matrix(A)
+        ml = pyamg.smoothed_aggregation_solver(Ab, B=modes, max_coarse=500, coarse_solver="splu")
+        M = ml.aspreconditioner(cycle="V")
+        M @ np.zeros(A.shape[0])  # pyamg sets its smoothers up on the first cycle: count it here
+    elif method == "cg":
+        M = block_jacobi(A, block) if block > 1 and jacobi == "block" else None
+    else:
+        raise ValueError(f"unknown iterative method {method!r}")
+    t1 = time.perf_counter()
+    y, it, ok = pcg(A, b, M, rtol, maxiter or 20 * A.shape[0])
+    t2 = time.perf_counter()
+    return y, dict(iterations=it, converged=ok, setup_s=t1 - t0, solve_s=t2 - t1)
+
+
+def _dot(a, b):
+    # einsum's own loop, not BLAS: OpenBLAS threads its ddot from ~10⁴ entries, and on a
+    # loaded 2-core machine those threads made scipy's cg 20× slower (13 k DOFs, measured)
+    return float(np.einsum("i,i->", a, b))
+
+
+def pcg(A, b, M=None, rtol: float = RTOL, maxiter: int = 10**6):
+    """Preconditioned conjugate gradients from y = 0 until ‖b − A y‖ ≤ rtol ‖b‖ (2-norm).
+    Returns (y, iterations, converged)."""
+    y = np.zeros_like(b)
+    r = b.copy()
+    stop = rtol * np.sqrt(_dot(b, b))
+    if stop == 0.0:
+        return y, 0, True
+    z = r if M is None else M @ r
+    p = z.copy()
+    rz = _dot(r, z)
+    for it in range(1, maxiter + 1):
+        q = A @ p
+        alpha = rz / _dot(p, q)
+        y += alpha * p
+        r -= alpha * q
+        if np.sqrt(_dot(r, r)) <= stop:
+            return y, it, True
+        z = r if M is None else M @ r
+        rz, rz_old = _dot(r, z), rz
+        p *= rz / rz_old
+        p += z
+    return y, maxiter, False
+
+
+def rigid_modes(sample: Sample) -> np.ndarray:
+    """(DOFS·N, 3 or 6) rigid-body motions of the free sample in the solver's DOF order
+    [SI: m and rad per unit mode]: the translations, then the rotations about the
+    centroid (u = ω × (x − x̄), and the DE rotations ω)."""
+    d = dims.of(sample.dim)
+    k, n, D = d.DOFS, sample.n_particles, d.DIM
+    x = sample.position - sample.position.mean(0)
+    modes = []
+    for a in range(D):
+        m = np.zeros((n, k))
+        m[:, a] = 1.0
+        modes.append(m)
+    axes = [2] if D == 2 else [0, 1, 2]
+    for a in axes:
+        m = np.zeros((n, k))
+        w = np.zeros(3)
+        w[a] = 1.0
+        x3 = np.concatenate([x, np.zeros((n, 3 - D))], axis=1)
+        m[:, :D] = np.cross(w, x3)[:, :D]
+        m[:, D:] = w[2:] if D == 2 else w
+        modes.append(m)
+    return np.stack([m.ravel() for m in modes], axis=1)
 
 
 def max_frequency(sample: Sample, young: float, radius_ratio: float, de_density: float,

@@ -40,22 +40,27 @@ _CACHE: dict = {}
 def tensile(sample: Sample, young: float = defaults.BEAM_YOUNG,
             radius_ratio: float = defaults.BEAM_RADIUS_RATIO, strain: float = 1e-4,
             K: sp.spmatrix | None = None, axis="x",
-            poisson: float = defaults.BEAM_POISSON) -> StaticResult:
+            poisson: float = defaults.BEAM_POISSON, method: str = "auto") -> StaticResult:
     """Static uniaxial tension of `sample` along `axis`; pass `K` (the E_B = 1
-    stiffness) to bypass the cache. poisson: ν_B (the torsion stiffness of 3D beams)."""
+    stiffness) to bypass the cache. poisson: ν_B (the torsion stiffness of 3D beams);
+    method: the linear solver (`jaxdem.statics.linear.solve`: "auto", "direct", "cg",
+    "amg")."""
     if not (np.isfinite(young) and young > 0):
         raise ValueError(f"beam Young's modulus must be positive, got {young!r}")
     if not (np.isfinite(radius_ratio) and radius_ratio > 0):
         raise ValueError(f"beam radius ratio must be positive, got {radius_ratio!r}")
     dims.of(sample.dim)
+    if method not in statics.METHODS:
+        raise ValueError(f"unknown solve method {method!r}: use one of "
+                         f"{', '.join(map(repr, statics.METHODS))}")
     a = check_axis(sample, axis)
     if K is not None:
-        return _scaled(_tensile_unit(sample, radius_ratio, strain, K, a, poisson), young)
-    key = (fingerprint(sample), float(radius_ratio), float(strain), a, float(poisson))
+        return _scaled(_tensile_unit(sample, radius_ratio, strain, K, a, poisson, method), young)
+    key = (fingerprint(sample), float(radius_ratio), float(strain), a, float(poisson), method)
     if key not in _CACHE:
         if len(_CACHE) >= 8:
             _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = _tensile_unit(sample, radius_ratio, strain, None, a, poisson)
+        _CACHE[key] = _tensile_unit(sample, radius_ratio, strain, None, a, poisson, method)
     return _scaled(_CACHE[key], young)
 
 
@@ -85,14 +90,20 @@ def constraints(sample: Sample, axis: int, delta: float):
 
 
 def _tensile_unit(sample: Sample, radius_ratio: float, strain: float, K, axis: int,
-                  poisson: float) -> StaticResult:
+                  poisson: float, method: str = "auto") -> StaticResult:
     """The tensile solve for E_B = 1."""
+    K = statics.stiffness(sample, 1.0, radius_ratio, poisson) if K is None else K
+    fixed, u = constraints(sample, axis, strain * sample.extent()[axis])
+    u = statics.solve(K, fixed, u, method=method, sample=sample)
+    return result(sample, K, u, strain, axis)
+
+
+def result(sample: Sample, K, u: np.ndarray, strain: float, axis: int) -> StaticResult:
+    """E, ν, face stresses and fields of the solved tensile displacement `u` (DOF vector,
+    `strain` imposed along `axis`, stiffness K)."""
     d = dims.of(sample.dim)
     k, n = d.DOFS, sample.n_particles
     ext = sample.extent()
-    K = statics.stiffness(sample, 1.0, radius_ratio, poisson) if K is None else K
-    fixed, u = constraints(sample, axis, strain * ext[axis])
-    u = statics.solve(K, fixed, u)
     f = -(K @ u)  # beam loads on the DEs
     low, high = faces(sample, axis)
     s_min, s_max = (float(x) for x in face_stresses(f[axis::k], low, high, section_area(sample, axis)))
@@ -108,7 +119,7 @@ def _tensile_unit(sample: Sample, radius_ratio: float, strain: float, K, axis: i
 
 def moduli(sample: Sample, young: float = defaults.BEAM_YOUNG,
            radius_ratio: float = defaults.BEAM_RADIUS_RATIO, axis="x",
-           poisson: float = defaults.BEAM_POISSON) -> StaticResult:
+           poisson: float = defaults.BEAM_POISSON, method: str = "auto") -> StaticResult:
     """Macroscopic E [Pa] and ν of `sample` for beams of modulus `young`, ratio λ and
-    Poisson ratio ν_B (3D torsion)."""
-    return tensile(sample, young, radius_ratio, axis=axis, poisson=poisson)
+    Poisson ratio ν_B (3D torsion); method: the linear solver (see `tensile`)."""
+    return tensile(sample, young, radius_ratio, axis=axis, poisson=poisson, method=method)
