@@ -161,7 +161,7 @@ def measure(name, s, args, prev_nnz):
     else:
         row["ref"] = "sym LU"
     row["E_ref"], row["nu_ref"] = ref
-    for label, method, kw in (("cg_point", "cg", dict(jacobi="point")), ("cg_block", "cg", {}),
+    for label, method, kw in (("cg_point", "cg", dict(jacobi="point")), ("cg_block", "cg", dict(jacobi="block")),
                               ("amg", "amg", {})):
         if method == "amg" and statics._pyamg() is None:
             row[label] = dict(skipped="pyamg not installed")

@@ -92,29 +92,35 @@ def rigid_pins(sample: Sample, held: np.ndarray, axis: int) -> np.ndarray:
 
 
 METHODS = ("auto", "direct", "cg", "amg")
-# Free DOFs from which "auto" solves a 3D system iteratively (docs/performance.md, "3D
-# static solve": at 12.8 k free DOFs the symmetric-mode LU already takes 0.6 s and 7.6 M
-# factor entries, AMG-CG ≈ 0.3 s; beyond ≈ 50 k DE the factor no longer fits in memory).
-# 2D always stays direct: its fill is mild and the 2D results are pinned to the LU.
-ITERATIVE_FROM = 20_000
-RTOL = 1e-12  # relative residual of the scaled system: E, ν within ≤ 1e-9 of the LU (measured)
+# Free DOFs from which "auto" solves a 3D system iteratively (docs/performance.md §6, "3D
+# static solve": at 12.8 k free DOFs the symmetric-mode LU takes 0.75 s CPU and 7.6 M
+# factor entries, AMG-CG 0.26 s; at 48 k free DOFs 13.6 s and 57 M against 1.2 s; from
+# ~20 k DE the factor outgrows a few GiB). 2D always stays direct: its fill is mild and
+# the 2D results are pinned to the LU.
+ITERATIVE_FROM = 10_000
+# relative residual of the scaled system at which CG stops, per preconditioner: ν (the
+# tighter of E and ν) within 1.2e-10 of the LU / reference with AMG up to 100 k DE, within
+# 1e-8 with Jacobi CG at 1e-12 only up to 50 k DE, hence 1e-13 there (measured, §6)
+RTOL = {"amg": 1e-12, "cg": 1e-13}
 NOTES: list = []  # fallbacks taken (e.g. "amg" without pyamg), newest last
 
 
 def solve(K: sp.spmatrix, fixed: np.ndarray, u: np.ndarray, load: np.ndarray | None = None, *,
-          method: str = "auto", sample: Sample | None = None, rtol: float = RTOL) -> np.ndarray:
+          method: str = "auto", sample: Sample | None = None, rtol: float | None = None) -> np.ndarray:
     """Solve K u = load for the free DOFs, the DOFs where `fixed` holds keeping their
     values in `u`.
 
     method: "direct" (sparse LU: scipy's `spsolve` on K_ff in 2D, as always; in 3D the
     symmetric-mode LU of the scaled system, `symmetric_lu`, which fills less and keeps
-    the residual at round-off despite the mixed units), "cg" (conjugate gradients, 6×6 (3×3 in 2D) block-Jacobi
-    preconditioner), "amg" (CG preconditioned by pyamg's smoothed aggregation, with the
+    the residual at round-off despite the mixed units), "cg" (conjugate gradients, Jacobi-preconditioned:
+    the scaled system has a unit diagonal; 6×6 block Jacobi took as many iterations and
+    more time, measured), "amg" (CG preconditioned by pyamg's smoothed aggregation, with the
     rigid-body modes of `sample` as near-null space; falls back to "cg" with a note in
     `NOTES` and a warning where pyamg is not installed), or "auto": direct unless
     `sample` is 3D with at least `ITERATIVE_FROM` free DOFs, then "amg" (or "cg" without
     pyamg). rtol: relative residual at which the iterative solves stop (in the
-    diagonally scaled system, so translations and rotations weigh alike)."""
+    diagonally scaled system, so translations and rotations weigh alike; None: `RTOL`
+    of the method, E and ν within 1e-8 of the LU)."""
     if method not in METHODS:
         raise ValueError(f"unknown solve method {method!r}: use one of {', '.join(map(repr, METHODS))}")
     u = np.array(u, dtype=np.float64)
@@ -144,6 +150,7 @@ def solve(K: sp.spmatrix, fixed: np.ndarray, u: np.ndarray, load: np.ndarray | N
         modes = rigid_modes(sample)
         modes[fixed] = 0.0
         modes = modes / s[:, None]  # in the scaled unknowns y = w / s
+    rtol = RTOL[method] if rtol is None else rtol
     y, info = iterate(A, b, method, block=block, modes=modes, rtol=rtol)
     if info["converged"] is False:
         raise RuntimeError(f"{method} did not reach rtol={rtol:g} in {info['iterations']} iterations")
@@ -206,9 +213,9 @@ def block_jacobi(A: sp.spmatrix, block: int) -> spla.LinearOperator:
 
 
 def iterate(A: sp.spmatrix, b: np.ndarray, method: str, block: int = 1, modes: np.ndarray | None = None,
-            rtol: float = RTOL, maxiter: int | None = None, jacobi: str = "block"):
-    """Preconditioned CG on the scaled SPD system A y = b: method "cg" (block-Jacobi, or
-    point Jacobi — the identity, A has a unit diagonal — with jacobi="point") or "amg"
+            rtol: float = 1e-12, maxiter: int | None = None, jacobi: str = "point"):
+    """Preconditioned CG on the scaled SPD system A y = b: method "cg" (point Jacobi —
+    the identity, A has a unit diagonal — or the per-DE blocks with jacobi="block") or "amg"
     (pyamg smoothed aggregation on the per-DE blocks, near-null space `modes`).
     Returns (y, info) with iterations, converged and setup_s / solve_s [s]."""
     with _one_blas_thread():
@@ -254,7 +261,7 @@ def _dot(a, b):
     return float(np.einsum("i,i->", a, b))
 
 
-def pcg(A, b, M=None, rtol: float = RTOL, maxiter: int = 10**6):
+def pcg(A, b, M=None, rtol: float = 1e-12, maxiter: int = 10**6):
     """Preconditioned conjugate gradients from y = 0 until ‖b − A y‖ ≤ rtol ‖b‖ (2-norm).
     Returns (y, iterations, converged)."""
     y = np.zeros_like(b)
