@@ -99,8 +99,8 @@ METHODS = ("auto", "direct", "cg", "amg")
 # the 2D results are pinned to the LU.
 ITERATIVE_FROM = 10_000
 # relative residual of the scaled system at which CG stops, per preconditioner: ν (the
-# tighter of E and ν) within 1.2e-10 of the LU / reference with AMG up to 100 k DE, within
-# 1e-8 with Jacobi CG at 1e-12 only up to 50 k DE, hence 1e-13 there (measured, §6)
+# tighter of E and ν) within 1.2e-10 of the LU / reference with AMG up to 100 k DE; Jacobi
+# CG at 1e-12 came to 8e-9–1e-8 at 50–100 k DE, hence the margin of 1e-13 (measured, §6)
 RTOL = {"amg": 1e-12, "cg": 1e-13}
 NOTES: list = []  # fallbacks taken (e.g. "amg" without pyamg), newest last
 
