@@ -401,37 +401,37 @@ JAXDEM_INLINE T atan2_nonneg(T y, T x) {
 constexpr double kBeta[6] = {1.0 / 12, 1.0 / 720, 1.0 / 30240, 1.0 / 1209600, 1.0 / 47900160,
                              1.0 / 1892437580.3183};
 
-// S C0 of one end: δF (9, row-major [r][c]) from the quaternion (w, x, y, z)
+// S' = C0ᵀ S C0 of one end (9, row-major), R(q) = I + S: the quaternion's vector part
+// turned into the bond frame, v' = C0ᵀ v, then S' = 2w[v']× + 2(v'v'ᵀ − |v'|²I) (small for
+// a small rotation: no 1 − 2(y² + z²) cancellation). C0 row-major [r][c], column c = e0, a0, b0.
 template <typename T>
-JAXDEM_INLINE void delta_frame(T w, T x, T y, T z, const T* C0, T* dF) {
+JAXDEM_INLINE void delta_frame_local(T w, T x, T y, T z, const T* C0, T* Sl) {
   const T two = cst<T>(2);
-  const T s00 = -two * (y * y + z * z), s11 = -two * (x * x + z * z), s22 = -two * (x * x + y * y);
-  const T xy = two * x * y, xz = two * x * z, yz = two * y * z;
-  const T wx = two * w * x, wy = two * w * y, wz = two * w * z;
-  const T S[9] = {s00, xy - wz, xz + wy, xy + wz, s11, yz - wx, xz - wy, yz + wx, s22};
+  T v[3];
+#pragma GCC unroll 16
+  for (int c = 0; c < 3; ++c) v[c] = C0[c] * x + C0[3 + c] * y + C0[6 + c] * z;
+  const T vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+  const T tw = two * w;
 #pragma GCC unroll 16
   for (int r = 0; r < 3; ++r)
 #pragma GCC unroll 16
-    for (int c = 0; c < 3; ++c)
-      dF[3 * r + c] = S[3 * r] * C0[c] + S[3 * r + 1] * C0[3 + c] + S[3 * r + 2] * C0[6 + c];
+    for (int c = 0; c < 3; ++c) Sl[3 * r + c] = two * v[r] * v[c] - (r == c ? two * vv : cst<T>(0));
+  Sl[1] -= tw * v[2]; Sl[2] += tw * v[1]; Sl[3] += tw * v[2];
+  Sl[5] -= tw * v[0]; Sl[6] -= tw * v[1]; Sl[7] += tw * v[0];
 }
 
-// θ = log(I + X) of one end (X = C0ᵀ δF + δCᵀ F), with φ = |θ|, s = sin φ, c = cos φ
+// θ = log(I + X) of one end, X = Cᵀ F − I = Y + S' + Y S' (Y = δCᵀ C0, shared by both
+// ends; the same matrix as C0ᵀ δF + δCᵀ F, one 3×3 product instead of two), with φ = |θ|,
+// s = sin φ, c = cos φ
 template <typename T>
-JAXDEM_INLINE void end_rotation(const T* C0, const T* dC, const T* dF, T* th, T& phi, T& s, T& c) {
+JAXDEM_INLINE void end_rotation(const T* Y, const T* Sl, T* th, T& phi, T& s, T& c) {
   T X[9];
 #pragma GCC unroll 16
   for (int r = 0; r < 3; ++r)
 #pragma GCC unroll 16
-    for (int k = 0; k < 3; ++k) {
-      T acc = cst<T>(0);
-#pragma GCC unroll 16
-      for (int l = 0; l < 3; ++l) {
-        const T F = C0[3 * l + k] + dF[3 * l + k];
-        acc += C0[3 * l + r] * dF[3 * l + k] + dC[3 * l + r] * F;
-      }
-      X[3 * r + k] = acc;
-    }
+    for (int k = 0; k < 3; ++k)
+      X[3 * r + k] = Y[3 * r + k] + Sl[3 * r + k] + Y[3 * r] * Sl[k] + Y[3 * r + 1] * Sl[3 + k] +
+                     Y[3 * r + 2] * Sl[6 + k];
   const T half = cst<T>(0.5);
   const T wx = half * (X[7] - X[5]), wy = half * (X[2] - X[6]), wz = half * (X[3] - X[1]);
   const T s2 = wx * wx + wy * wy + wz * wz;
@@ -472,7 +472,7 @@ JAXDEM_INLINE void cross3(const T* a, const T* b, T* o) {
 // δF_j, ā·e, 1/|a_raw|, θ_i, θ_j (with φ, sin, cos of each).
 template <typename T>
 struct Kin3 {
-  T ext, inv_L, e[3], a[3], b[3], dC[9], dFi[9], dFj[9], ae, inv_n;
+  T ext, inv_L, e[3], a[3], b[3], Fai[3], Faj[3], ae, inv_n;  // Fa: the end frames' a-columns
   T ti[3], tj[3], pi, si, ci, pj, sj, cj;
 };
 
@@ -493,11 +493,18 @@ JAXDEM_INLINE void kinematics3(const T* du, const T* qi, const T* qj, const T* d
     de[k] = (du[k] - e0[k] * K.ext) * K.inv_L;
     K.e[k] = e0[k] + de[k];
   }
-  delta_frame(qi[0], qi[1], qi[2], qi[3], C0, K.dFi);
-  delta_frame(qj[0], qj[1], qj[2], qj[3], C0, K.dFj);
+  T Si[9], Sj[9];
+  delta_frame_local(qi[0], qi[1], qi[2], qi[3], C0, Si);
+  delta_frame_local(qj[0], qj[1], qj[2], qj[3], C0, Sj);
   T dab[3], dr[3];
 #pragma GCC unroll 16
-  for (int k = 0; k < 3; ++k) dab[k] = half * (K.dFi[3 * k + 1] + K.dFj[3 * k + 1]);
+  for (int k = 0; k < 3; ++k) {  // S a0 = C0 (S' column a), the a-column of δF
+    const T sai = C0[3 * k] * Si[1] + C0[3 * k + 1] * Si[4] + C0[3 * k + 2] * Si[7];
+    const T saj = C0[3 * k] * Sj[1] + C0[3 * k + 1] * Sj[4] + C0[3 * k + 2] * Sj[7];
+    K.Fai[k] = a0[k] + sai;
+    K.Faj[k] = a0[k] + saj;
+    dab[k] = half * (sai + saj);
+  }
   K.ae = dot3(a0, de) + dot3(dab, K.e);
 #pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) dr[k] = dab[k] - K.ae * K.e[k];
@@ -513,14 +520,21 @@ JAXDEM_INLINE void kinematics3(const T* du, const T* qi, const T* qj, const T* d
   }
   cross3(de, K.a, t1);
   cross3(e0, da, t2);
+  T db[3];
 #pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) {
-    const T db = t1[k] + t2[k];
-    K.b[k] = b0[k] + db;
-    K.dC[3 * k] = de[k]; K.dC[3 * k + 1] = da[k]; K.dC[3 * k + 2] = db;
+    db[k] = t1[k] + t2[k];
+    K.b[k] = b0[k] + db[k];
   }
-  end_rotation(C0, K.dC, K.dFi, K.ti, K.pi, K.si, K.ci);
-  end_rotation(C0, K.dC, K.dFj, K.tj, K.pj, K.sj, K.cj);
+  const T* dC[3] = {de, da, db};
+  T Y[9];  // Y = δCᵀ C0: Y[r][k] = δC_r · C0_k
+#pragma GCC unroll 16
+  for (int r = 0; r < 3; ++r)
+#pragma GCC unroll 16
+    for (int k = 0; k < 3; ++k)
+      Y[3 * r + k] = dC[r][0] * C0[k] + dC[r][1] * C0[3 + k] + dC[r][2] * C0[6 + k];
+  end_rotation(Y, Si, K.ti, K.pi, K.si, K.ci);
+  end_rotation(Y, Sj, K.tj, K.pj, K.sj, K.cj);
 }
 
 // Loads of one bond from its kinematics: force on i (on j: minus), moments on i and j,
@@ -543,14 +557,9 @@ JAXDEM_INLINE void loads3(const Kin3<T>& K, const T* C0, T ka, T kt, T kb, T* fi
 #pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) fi[k] = N * K.e[k] + cb * K.b[k] - ca * K.a[k];
   const T kk = cst<T>(0.5) * H0 * K.inv_n;
-  T fa[3], fb[3], xi[3], xj[3];
-#pragma GCC unroll 16
-  for (int k = 0; k < 3; ++k) {
-    fa[k] = C0[3 * k + 1] + K.dFi[3 * k + 1];
-    fb[k] = C0[3 * k + 1] + K.dFj[3 * k + 1];
-  }
-  cross3(fa, K.b, xi);
-  cross3(fb, K.b, xj);
+  T xi[3], xj[3];
+  cross3(K.Fai, K.b, xi);
+  cross3(K.Faj, K.b, xj);
 #pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) {
     mi[k] = kk * xi[k] - (K.e[k] * hi[0] + K.a[k] * hi[1] + K.b[k] * hi[2]);
@@ -563,6 +572,7 @@ JAXDEM_INLINE void loads3(const Kin3<T>& K, const T* C0, T ka, T kt, T kb, T* fi
 // time, and a scalar loop writes the masked end loads.
 constexpr int64_t kBlock3 = 64;
 enum { kDu = 0, kQi = 3, kQj = 7, kD0 = 11, kL0 = 14, kC0 = 15, kKa = 24, kKt = 25, kKb = 26, kCols = 27 };
+
 
 template <typename T, bool BREAK, bool SCALED>
 void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
