@@ -46,7 +46,7 @@ from jaxdem import io
 from jaxdem.defaults import sample_path
 from jaxdem.engine import driver, native, sharded
 from jaxdem.engine.state import BeamParams, Params, make_geometry, rest_state
-from jaxdem.sample import dense, triangular_lattice
+from jaxdem.sample import cubic_lattice, dense, triangular_lattice
 from jaxdem.statics import stability
 from jaxdem.tensile import batch as tensile_batch, protocols, run as tensile, static as statics
 from jaxdem.tensile.loading import make_boundary
@@ -140,15 +140,11 @@ def time_variant(sample, precision, reduction, breaking, steps, repeat, batch=1,
 
 
 def cubic_lattice_3d(side: int, jitter: float = 0.05, seed: int = 0):
-    """(x0 (side³, 3), pairs (M, 2)) of a jittered simple cubic lattice, spacing 2 (r̄ = 1)."""
+    """(x0 (side³, 3), pairs (M, 2)) of a jittered simple cubic lattice, spacing 2 (r̄ = 1):
+    `jaxdem.sample.cubic_lattice` with every centre moved by `jitter` r̄ (normal)."""
+    s = cubic_lattice(side, side, side, radius=1.0)
     rng = np.random.default_rng(seed)
-    g = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    x0 = 2.0 * g + jitter * rng.normal(size=g.shape)
-    idx = np.arange(side**3).reshape(side, side, side)
-    pairs = np.concatenate([np.stack([idx[:-1].ravel(), idx[1:].ravel()], 1),
-                            np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1),
-                            np.stack([idx[:, :, :-1].ravel(), idx[:, :, 1:].ravel()], 1)])
-    return x0, pairs
+    return s.position + jitter * rng.normal(size=s.position.shape), s.pairs
 
 
 @dataclasses.dataclass(frozen=True)

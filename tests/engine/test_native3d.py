@@ -1,12 +1,12 @@
 """The compiled CPU kernel in 3D (jaxdem.engine.native) against the 3D law's autodiff.
 
-The oracle is `jaxdem.dims.three`: `end_loads` (−∇U by autodiff of the DESIGN §7 energy),
-`generalised_loads` (what the failure criterion reads), `drift_rotation` and `kick_spin`,
-summed onto the DEs with `segment_sum`. Per-bond loads are compared on samples of
-disjoint bonds (every DE carries one bond end), so each DE's load is one bond end's.
-Until the JAX engine registers 3D (then the step is compared with
-`jaxdem.engine.step.step`, last test), the step is compared with a reference step written
-here from those functions. Geometry in internal units (r̄ = 1).
+The oracle is `jaxdem.dims.three`: `end_loads` (−∇U by autodiff of the energy of
+docs/model.md §3, "3D"), `generalised_loads` (what the failure criterion reads),
+`drift_rotation` and `kick_spin`, summed onto the DEs with `segment_sum`. Per-bond loads
+are compared on samples of disjoint bonds (every DE carries one bond end), so each DE's
+load is one bond end's. The step is compared with a reference step written here from
+those functions and with `jaxdem.engine.step.step` (last test). Geometry in internal
+units (r̄ = 1).
 """
 
 import dataclasses
@@ -23,6 +23,7 @@ from jaxdem.engine import native
 from jaxdem.engine.beam import Coef, equivalent_stress
 from jaxdem.engine.boundary import Boundary
 from jaxdem.engine.state import Geometry, State, bond_table, pytree_dataclass
+from jaxdem.sample import cubic_lattice
 
 pytestmark = pytest.mark.native
 RNG = np.random.default_rng(3)
@@ -192,14 +193,9 @@ def test_float32_keeps_the_signal_of_small_motions(du_scale, max_angle):
 
 def _lattice(n=5, jitter=0.05, seed=0):
     """A jittered simple cubic lattice n³ (spacing 2), bonded to its 6 neighbours."""
+    s = cubic_lattice(n, n, n, radius=1.0)
     rng = np.random.default_rng(seed)
-    g = np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    x0 = 2.0 * g + jitter * rng.normal(size=g.shape)
-    idx = np.arange(n**3).reshape(n, n, n)
-    pairs = np.concatenate([np.stack([idx[:-1].ravel(), idx[1:].ravel()], 1),
-                            np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1),
-                            np.stack([idx[:, :, :-1].ravel(), idx[:, :, 1:].ravel()], 1)])
-    return x0, pairs
+    return s.position + jitter * rng.normal(size=s.position.shape), s.pairs
 
 
 def test_breaking_and_strength_scale_break_the_same_bonds():

@@ -8,7 +8,7 @@ kernel runs 3–5× faster than the JAX path on CPU (docs/performance.md §1): e
 intermediates stay in registers, the law loop is vectorised, and every phase is split
 over the cores by a small spinning thread pool (beam_kernel.cc). Results do not depend
 on the number of threads. 2D and 3D (quaternion orientations, the corotated-frame law
-of jaxdem.dims.three with its exact gradient written out, DESIGN §7; per-bond
+of jaxdem.dims.three with its exact gradient written out (docs/model.md §3, "3D"); per-bond
 `strength_scale` in both). Derivatives (jvp, grad) use the JAX step (`custom_jvp`), so
 the kernel must compute exactly what the JAX step computes: `check` refuses, with
 `NativeUnavailable`, every configuration, coefficient field, boundary or dimension the

@@ -255,7 +255,7 @@ void particles(const Args<T>& a, int64_t lo, int64_t hi) {
 }
 
 // ---------------------------------------------------------------------------------------
-// 3D (jaxdem.dims.three; docs/model.md §3, DESIGN §7): DEs carry u (N,3), a unit
+// 3D (jaxdem.dims.three; docs/model.md §3, "3D"): DEs carry u (N,3), a unit
 // quaternion q (N,4) = (w, x, y, z) body→world, v, ω (N,3) world frame. Per bond the
 // kinematics are evaluated in "delta" form (every small quantity without cancellation, so
 // float32 keeps the signal of small motions): R = I + S, S = 2w[v]× + 2(vvᵀ − |v|²I);
