@@ -1156,11 +1156,13 @@ ffi::Error Energy3(ffi::Buffer<DT> u, ffi::Buffer<DT> q, ffi::Buffer<ffi::S32> b
       .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<ffi::S32>>()                           \
       .Arg<ffi::Buffer<DT>>() /* strength_scale (M,), or (1,) unused */
 
-#define JAXDEM_BIND_FORCES(DT)                                               \
+// The force pass and the step, for a bond-argument list BONDS (2D or 3D); the rotation
+// is θ (N,) in 2D and the quaternion q (N, 4) in 3D.
+#define JAXDEM_BIND_FORCES_OF(DT, BONDS)                                     \
   ffi::Ffi::Bind()                                                           \
       .Arg<ffi::Buffer<DT>>() /* u */                                        \
-      .Arg<ffi::Buffer<DT>>() /* theta */                                    \
-      JAXDEM_BOND_ARGS(DT)                                                   \
+      .Arg<ffi::Buffer<DT>>() /* rotation */                                 \
+      BONDS                                                                  \
       .Arg<ffi::Buffer<DT>>() /* scalars */                                  \
       .Attr<bool>("breaking")                                                \
       .Attr<bool>("scaled")                                                  \
@@ -1169,15 +1171,15 @@ ffi::Error Energy3(ffi::Buffer<DT> u, ffi::Buffer<DT> q, ffi::Buffer<ffi::S32> b
       .Ret<ffi::Buffer<ffi::PRED>>() /* intact */                            \
       .Ret<ffi::Buffer<DT>>() /* ends */
 
-#define JAXDEM_BIND_STEP(DT)                                                 \
+#define JAXDEM_BIND_STEP_OF(DT, BONDS)                                       \
   ffi::Ffi::Bind()                                                           \
       .Arg<ffi::Buffer<DT>>() /* u */                                        \
-      .Arg<ffi::Buffer<DT>>() /* theta */                                    \
+      .Arg<ffi::Buffer<DT>>() /* rotation */                                 \
       .Arg<ffi::Buffer<DT>>() /* v */                                        \
       .Arg<ffi::Buffer<DT>>() /* omega */                                    \
       .Arg<ffi::Buffer<DT>>() /* f */                                        \
       .Arg<ffi::Buffer<DT>>() /* tau */                                      \
-      JAXDEM_BOND_ARGS(DT)                                                   \
+      BONDS                                                                  \
       .Arg<ffi::Buffer<DT>>() /* inv_m */                                    \
       .Arg<ffi::Buffer<DT>>() /* inv_J */                                    \
       .Arg<ffi::Buffer<ffi::PRED>>() /* fixed */                             \
@@ -1186,11 +1188,14 @@ ffi::Error Energy3(ffi::Buffer<DT> u, ffi::Buffer<DT> q, ffi::Buffer<ffi::S32> b
       .Attr<bool>("breaking")                                                \
       .Attr<bool>("scaled")                                                  \
       .Attr<int64_t>("axis")                                                 \
-      .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* u, theta */          \
+      .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* u, rotation */       \
       .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* v, omega */          \
       .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* f, tau */            \
       .Ret<ffi::Buffer<ffi::PRED>>() /* intact */                            \
       .Ret<ffi::Buffer<DT>>() /* ends */
+
+#define JAXDEM_BIND_FORCES(DT) JAXDEM_BIND_FORCES_OF(DT, JAXDEM_BOND_ARGS(DT))
+#define JAXDEM_BIND_STEP(DT) JAXDEM_BIND_STEP_OF(DT, JAXDEM_BOND_ARGS(DT))
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_beam_forces_f64, Forces<ffi::F64>, JAXDEM_BIND_FORCES(ffi::F64));
 XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_beam_forces_f32, Forces<ffi::F32>, JAXDEM_BIND_FORCES(ffi::F32));
@@ -1216,41 +1221,8 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(jaxdem_bond_energy_f32, Energy<ffi::F32>, JAXDEM_B
       .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<DT>>()             \
       .Arg<ffi::Buffer<DT>>().Arg<ffi::Buffer<ffi::S32>>()
 
-#define JAXDEM_BIND_FORCES3(DT)                                              \
-  ffi::Ffi::Bind()                                                           \
-      .Arg<ffi::Buffer<DT>>() /* u */                                        \
-      .Arg<ffi::Buffer<DT>>() /* q */                                        \
-      JAXDEM_BOND3_ARGS(DT)                                                  \
-      .Arg<ffi::Buffer<DT>>() /* scalars */                                  \
-      .Attr<bool>("breaking")                                                \
-      .Attr<bool>("scaled")                                                  \
-      .Ret<ffi::Buffer<DT>>() /* f */                                        \
-      .Ret<ffi::Buffer<DT>>() /* tau */                                      \
-      .Ret<ffi::Buffer<ffi::PRED>>() /* intact */                            \
-      .Ret<ffi::Buffer<DT>>() /* ends */
-
-#define JAXDEM_BIND_STEP3(DT)                                                \
-  ffi::Ffi::Bind()                                                           \
-      .Arg<ffi::Buffer<DT>>() /* u */                                        \
-      .Arg<ffi::Buffer<DT>>() /* q */                                        \
-      .Arg<ffi::Buffer<DT>>() /* v */                                        \
-      .Arg<ffi::Buffer<DT>>() /* omega */                                    \
-      .Arg<ffi::Buffer<DT>>() /* f */                                        \
-      .Arg<ffi::Buffer<DT>>() /* tau */                                      \
-      JAXDEM_BOND3_ARGS(DT)                                                  \
-      .Arg<ffi::Buffer<DT>>() /* inv_m */                                    \
-      .Arg<ffi::Buffer<DT>>() /* inv_J */                                    \
-      .Arg<ffi::Buffer<ffi::PRED>>() /* fixed */                             \
-      .Arg<ffi::Buffer<ffi::PRED>>() /* moving */                            \
-      .Arg<ffi::Buffer<DT>>() /* scalars */                                  \
-      .Attr<bool>("breaking")                                                \
-      .Attr<bool>("scaled")                                                  \
-      .Attr<int64_t>("axis")                                                 \
-      .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* u, q */              \
-      .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* v, omega */          \
-      .Ret<ffi::Buffer<DT>>().Ret<ffi::Buffer<DT>>() /* f, tau */            \
-      .Ret<ffi::Buffer<ffi::PRED>>() /* intact */                            \
-      .Ret<ffi::Buffer<DT>>() /* ends */
+#define JAXDEM_BIND_FORCES3(DT) JAXDEM_BIND_FORCES_OF(DT, JAXDEM_BOND3_ARGS(DT))
+#define JAXDEM_BIND_STEP3(DT) JAXDEM_BIND_STEP_OF(DT, JAXDEM_BOND3_ARGS(DT))
 
 #define JAXDEM_BIND_ENERGY3(DT)                                                         \
   ffi::Ffi::Bind()                                                                      \
