@@ -35,12 +35,20 @@ def element_dofs(sample: Sample) -> np.ndarray:
     return np.concatenate([k * pairs[:, :1] + np.arange(k), k * pairs[:, 1:] + np.arange(k)], axis=1)
 
 
+def intact_bonds(sample: Sample) -> np.ndarray:
+    """(M,) bool: the bonds intact at t = 0 (a strength factor s_b = 0 is a pre-existing
+    crack, broken from the start: it carries nothing, in the static solve as in a run)."""
+    scale = getattr(sample, "strength_scale", None)
+    return np.ones(sample.n_bonds, bool) if scale is None else np.asarray(scale) > 0
+
+
 def stiffness(sample: Sample, young: float = 1.0, radius_ratio: float = 0.3,
               poisson: float = defaults.BEAM_POISSON) -> sp.csr_matrix:
     """Global stiffness K [SI: N/m, N, N·m per unit DOF] of the intact bond network
-    (ν_B sets the torsion stiffness G_B J_t = E_B I/(1 + ν_B) of the 3D law)."""
+    (`intact_bonds`; ν_B sets the torsion stiffness G_B J_t = E_B I/(1 + ν_B) of the 3D law)."""
     d = dims.of(sample.dim)
-    x0, pairs = sample.position, sample.pairs
+    keep = intact_bonds(sample)
+    x0, pairs = sample.position, sample.pairs[keep]
     # lengths in units of r̄ keep the Jacobian well scaled; K is rescaled to SI below
     L = sample.mean_radius
     d0 = (x0[pairs[:, 1]] - x0[pairs[:, 0]]) / L
@@ -50,7 +58,7 @@ def stiffness(sample: Sample, young: float = 1.0, radius_ratio: float = 0.3,
     gs, qs = d.dof_scales(L)
     kl = kl * young * np.outer(gs, 1.0 / qs)
     n = sample.n_particles * d.DOFS
-    dofs = element_dofs(sample)
+    dofs = element_dofs(sample)[keep]
     width = dofs.shape[1]
     rows = np.repeat(dofs, width, axis=1).ravel()
     cols = np.tile(dofs, (1, width)).ravel()
@@ -67,7 +75,8 @@ def rigid_pins(sample: Sample, held: np.ndarray, axis: int) -> np.ndarray:
     d = dims.of(sample.dim)
     k = d.DOFS
     n = sample.n_particles
-    adj = sp.coo_matrix((np.ones(sample.n_bonds), (sample.pairs[:, 0], sample.pairs[:, 1])), shape=(n, n))
+    pairs = sample.pairs[intact_bonds(sample)]  # the pieces a pre-existing crack leaves
+    adj = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, label = csgraph.connected_components(adj, directed=False)
     free = np.asarray(d.rigid_dofs(axis))
     pins = []

@@ -144,3 +144,16 @@ def test_3d_time_step_limits():
     assert fraction < 1.0
     with pytest.raises(stability.TimeStepError, match="exceeds the stability limit"):
         stability.time_step(s, E, lam, rho, fraction=fraction)
+
+
+def test_a_pre_existing_crack_carries_nothing_in_the_static_solve():
+    """s_b = 0 on every x-bond crossing the mid-plane normal to x: the block is cut in two
+    along x, so E_x = 0, while the z-chains of a simple cubic frame (C12 = 0) are untouched,
+    so E_z is the intact value."""
+    mid = BLOCK.position[:, 0].mean()
+    x = BLOCK.position[BLOCK.pairs][:, :, 0]
+    cut = (x.min(axis=1) < mid) & (x.max(axis=1) > mid)
+    cracked = dataclasses.replace(BLOCK, strength_scale=np.where(cut, 0.0, 1.0))
+    intact_z = static.tensile(BLOCK, axis="z").young
+    assert abs(static.tensile(cracked, axis="x").young) < 1e-9 * intact_z
+    assert static.tensile(cracked, axis="z").young == pytest.approx(intact_z, rel=1e-9)
