@@ -212,7 +212,8 @@ def engine_inputs(sample: Sample, attrs: dict):
 @jax.jit
 def _sigma_eq(u, rot, intact, geo, coef):
     loads, _ = bond_loads(u, rot, intact, geo, coef, breaking=False)
-    return equivalent_stress(loads.axial, loads.bending, coef.A, coef.I, coef.rb)
+    return equivalent_stress(loads.axial, loads.bending, coef.A, coef.I, coef.rb, loads.torsion,
+                             None if loads.torsion is None else 2.0 * coef.I)  # τ in 3D
 
 
 def bond_sigma_eq(geo, coef, units: Units, u, rot, intact) -> np.ndarray:

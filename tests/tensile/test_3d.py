@@ -100,6 +100,12 @@ def test_cli_tensile_on_the_embedded_3d_sample(tmp_path, capsys):
     assert js["n_steps"] == 40
     attrs, _ = io.read_run(out)
     assert attrs["loading_axis"] == "z" and attrs["sample_file"] == str(defaults.sample_path("dense3d"))
+    from jaxdem.io import vtkhdf  # ParaView: quaternions as 4-component rotations, σ_eq with τ
+    (vtk,) = vtkhdf.export(out)
+    with h5py.File(vtk, "r") as f:
+        rot = f["VTKHDF/PointData/rotation"][...]
+        sig = f["VTKHDF/CellData/sigma_eq"][...]
+    assert rot.shape[1] == 4 and np.all(np.isfinite(sig)) and np.all(sig >= 0) and sig.max() > 0
     rc = main(["static", "dense3d", "--axis", "x", "--json"])
     assert rc == 0
     st = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
