@@ -83,16 +83,21 @@ def quat_exp(v):
     return jnp.concatenate([w[..., None], half[..., None] * v], axis=-1)
 
 
+def _angle_ratio(s2, c):
+    """(φ/sin φ, sin φ) from sin²φ and cos φ, with the series near the identity (double
+    `where`: finite gradients at zero angle; near π no series, φ/sin φ → ∞)."""
+    small = (s2 < _SMALL) & (c > 0.0)
+    s = jnp.sqrt(jnp.where(small, 1.0, jnp.maximum(s2, 1e-300)))
+    return jnp.where(small, 1.0 + s2 / 6.0, two.atan2(s, c) / s), s
+
+
 def rotation_log(R):
     """The rotation vector of a rotation matrix (angle < π), safe and differentiable at
     the identity: θ = vee(R − Rᵀ)/2 · φ/sin φ."""
     vee = jnp.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0],
                      R[..., 1, 0] - R[..., 0, 1]], axis=-1) * 0.5
-    s2 = jnp.sum(vee * vee, axis=-1)  # sin²φ
     c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)  # cos φ
-    small = (s2 < _SMALL) & (c > 0.0)  # near the identity (near π: no series, φ/sin φ → ∞)
-    s = jnp.sqrt(jnp.where(small, 1.0, jnp.maximum(s2, 1e-300)))
-    ratio = jnp.where(small, 1.0 + s2 / 6.0, two.atan2(s, c) / s)  # φ / sin φ
+    ratio, _ = _angle_ratio(jnp.sum(vee * vee, axis=-1), c)
     return ratio[..., None] * vee
 
 
@@ -204,14 +209,10 @@ def _rot_delta(q, c):
 
 
 def _log_of_identity_plus(X):
-    """(rotation vector of I + X, sin φ, cos φ) (X as rows of columns), as `rotation_log`;
-    atan2 is `jaxdem.dims.two.atan2` (vectorised; XLA CPU calls libm per element)."""
+    """(rotation vector of I + X, sin φ, cos φ) (X as rows of columns), as `rotation_log`."""
     vee = (0.5 * (X[2][1] - X[1][2]), 0.5 * (X[0][2] - X[2][0]), 0.5 * (X[1][0] - X[0][1]))
-    s2 = _dot(vee, vee)
     c = 1.0 + 0.5 * (X[0][0] + X[1][1] + X[2][2])
-    small = (s2 < _SMALL) & (c > 0.0)
-    s = jnp.sqrt(jnp.where(small, 1.0, jnp.maximum(s2, 1e-300)))
-    ratio = jnp.where(small, 1.0 + s2 / 6.0, two.atan2(s, c) / s)
+    ratio, s = _angle_ratio(_dot(vee, vee), c)
     return _scale(ratio, vee), s, c
 
 
@@ -245,15 +246,16 @@ def _soa_kinematics(C0, L0, du, q_i, q_j):
                 theta_j=logs[1][0], sc_i=logs[0][1:], sc_j=logs[1][1:])
 
 
-def _generalised(k, ti, tj, k_axial, k_twist, k_bend):
-    """(N, T, M_i2, M_i3, M_j2, M_j3) = ∂U/∂(L, θ)."""
+def _generalised(k, k_axial, k_twist, k_bend):
+    """(N, T, M_i2, M_i3, M_j2, M_j3) = ∂U/∂(L, θ) of the kinematics `k`."""
+    ti, tj = k["theta_i"], k["theta_j"]
     return (k_axial * k["ext"], k_twist * (tj[0] - ti[0]), k_bend * (2.0 * ti[1] + tj[1]),
             k_bend * (2.0 * ti[2] + tj[2]), k_bend * (ti[1] + 2.0 * tj[1]),
             k_bend * (ti[2] + 2.0 * tj[2]))
 
 
-def _soa_energy(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend):
-    """U of every bond."""
+def bond_energy_law(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend):
+    """U of every bond, columns."""
     k = _soa_kinematics(C0, L0, du, q_i, q_j)
     ti, tj = k["theta_i"], k["theta_j"]
     twist = tj[0] - ti[0]
@@ -293,7 +295,7 @@ def bond_law(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend):
     ∂U/∂d = N e + (Q_e s/r + Q_a) b/L − Q_b a/L and ∂U/∂φ_k = P_k − Q_e (F_ka × b)/(2r)."""
     k = _soa_kinematics(C0, L0, du, q_i, q_j)
     ti, tj = k["theta_i"], k["theta_j"]
-    N, T, mi2, mi3, mj2, mj3 = _generalised(k, ti, tj, k_axial, k_twist, k_bend)
+    N, T, mi2, mi3, mj2, mj3 = _generalised(k, k_axial, k_twist, k_bend)
     p_i = _jl_inv_t(ti, k["sc_i"], (-T, mi2, mi3))
     p_j = _jl_inv_t(tj, k["sc_j"], (T, mj2, mj3))
     e, a, b, inv_L = k["e"], k["a"], k["b"], k["inv_L"]
@@ -311,11 +313,6 @@ def bond_law(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend):
     return (force_j, moment(p_i, k["Fa_i"]), moment(p_j, k["Fa_j"]), N, bending, T)
 
 
-def bond_energy_law(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend):
-    """U of every bond, columns."""
-    return _soa_energy(C0, L0, du, q_i, q_j, k_axial, k_twist, k_bend)
-
-
 # --- the dimension interface (every jaxdem.dims module provides these) ---------------
 
 class Loads(NamedTuple):
@@ -331,7 +328,9 @@ class Loads(NamedTuple):
 
 def bond_frames(d0: np.ndarray) -> np.ndarray:
     """(M, 3, 3) reference frames C0 = [e0, a0, b0] (columns) of chords d0 (M, 3), on the
-    host in float64: the rule of `reference_frame`."""
+    host in float64: the rule of `reference_frame`, in numpy (a vmapped `reference_frame`
+    recompiled for every bond count, ≈ 0.5 s each; tests/dims/test_three.py checks the
+    two agree)."""
     d0 = np.asarray(d0, np.float64)
     e0 = d0 / np.linalg.norm(d0, axis=1, keepdims=True)
     g = np.eye(3)[np.argmin(np.abs(e0), axis=1)]  # argmin: first on ties

@@ -149,8 +149,8 @@ def make_geometry(sample: Sample, units: Units, dtype=jnp.float64) -> Geometry:
     d0 = x0[pairs[:, 1]] - x0[pairs[:, 0]]  # float64, then cast
     f = lambda a: jnp.asarray(a, dtype=dtype)  # noqa: E731
     frame = d.bond_frames(d0)
-    scale = getattr(sample, "strength_scale", None)
-    scale = None if scale is None or np.all(np.asarray(scale) == 1.0) else f(scale)
+    scale = sample.strength_scale
+    scale = None if scale is None or np.all(scale == 1.0) else f(scale)
     return Geometry(
         x0=f(x0), radius=f(sample.radius / L),
         i=jnp.asarray(pairs[:, 0], jnp.int32), j=jnp.asarray(pairs[:, 1], jnp.int32),

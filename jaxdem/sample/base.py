@@ -134,6 +134,11 @@ class Sample:
         """s_b per bond (M,): the stored factors, or ones when the sample has none [-]."""
         return np.ones(self.n_bonds) if self.strength_scale is None else self.strength_scale
 
+    def intact_bonds(self) -> np.ndarray:
+        """(M,) bool: the bonds intact at t = 0 (s_b = 0 is a pre-existing crack, broken
+        from the start: it carries nothing, in a run as in the static solve)."""
+        return self.bond_strength_scale() > 0
+
     def reference_orientation(self) -> np.ndarray:
         """(N, 4) reference quaternions (w, x, y, z): the stored ones, or the identity."""
         if self.orientation is not None:

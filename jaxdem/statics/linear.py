@@ -35,19 +35,12 @@ def element_dofs(sample: Sample) -> np.ndarray:
     return np.concatenate([k * pairs[:, :1] + np.arange(k), k * pairs[:, 1:] + np.arange(k)], axis=1)
 
 
-def intact_bonds(sample: Sample) -> np.ndarray:
-    """(M,) bool: the bonds intact at t = 0 (a strength factor s_b = 0 is a pre-existing
-    crack, broken from the start: it carries nothing, in the static solve as in a run)."""
-    scale = getattr(sample, "strength_scale", None)
-    return np.ones(sample.n_bonds, bool) if scale is None else np.asarray(scale) > 0
-
-
 def stiffness(sample: Sample, young: float = 1.0, radius_ratio: float = 0.3,
               poisson: float = defaults.BEAM_POISSON) -> sp.csr_matrix:
     """Global stiffness K [SI: N/m, N, N·m per unit DOF] of the intact bond network
-    (`intact_bonds`; ν_B sets the torsion stiffness G_B J_t = E_B I/(1 + ν_B) of the 3D law)."""
+    (`Sample.intact_bonds`; ν_B sets the torsion stiffness G_B J_t = E_B I/(1 + ν_B) of the 3D law)."""
     d = dims.of(sample.dim)
-    keep = intact_bonds(sample)
+    keep = sample.intact_bonds()
     x0, pairs = sample.position, sample.pairs[keep]
     # lengths in units of r̄ keep the Jacobian well scaled; K is rescaled to SI below
     L = sample.mean_radius
@@ -75,7 +68,7 @@ def rigid_pins(sample: Sample, held: np.ndarray, axis: int) -> np.ndarray:
     d = dims.of(sample.dim)
     k = d.DOFS
     n = sample.n_particles
-    pairs = sample.pairs[intact_bonds(sample)]  # the pieces a pre-existing crack leaves
+    pairs = sample.pairs[sample.intact_bonds()]  # the pieces a pre-existing crack leaves
     adj = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, label = csgraph.connected_components(adj, directed=False)
     free = np.asarray(d.rigid_dofs(axis))

@@ -161,8 +161,7 @@ class Plan:
         boundary = make_boundary(s, units, axis=self.axis, v_max=self.v_max,
                                  ramp_time=self.ramp_time, n_particles=n)
         intact = np.zeros(m, bool)
-        scale = getattr(s, "strength_scale", None)
-        intact[:s.n_bonds] = True if scale is None else np.asarray(scale) > 0  # s_b = 0: cracked
+        intact[:s.n_bonds] = s.intact_bonds()  # s_b = 0: cracked from the start
         return v, w, jnp.asarray(intact), params, boundary
 
     def stop_rule(self, stride: int, stop="broken"):

@@ -66,8 +66,7 @@ def plot_sample(sample, ax=None, *, beams=True, pores=True, de_color=DE_COLOR, b
     alive = np.ones(sample.n_bonds, bool) if bond_alive is None else np.asarray(bond_alive, bool)
     if alive.shape != (sample.n_bonds,):
         raise ValueError(f"bond_alive must have shape ({sample.n_bonds},), got {alive.shape}")
-    if sample.strength_scale is not None:
-        alive = alive & (sample.strength_scale > 0)  # s_b = 0: a crack from the start
+    alive = alive & sample.intact_bonds()  # s_b = 0: a crack from the start
     if sample.dim == 3:
         plane, normal, shown, slab = _plane(sample, axis, at, width, projection)
     else:

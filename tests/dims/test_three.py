@@ -43,6 +43,10 @@ def test_reference_frame_is_deterministic_and_orthonormal():
         C0 = three.reference_frame(jnp.asarray(RNG.normal(size=3)))
         np.testing.assert_allclose(C0.T @ C0, np.eye(3), atol=1e-14)
         assert float(jnp.linalg.det(C0)) == pytest.approx(1.0, abs=1e-14)
+    # the engine's host-side frames (numpy) follow the same rule, ties included
+    d0 = np.concatenate([RNG.normal(size=(20, 3)), [[1.0, 1.0, 0.0], [0.0, 0.0, 2.0], [1.0, 0, 0]]])
+    ref = np.stack([np.asarray(three.reference_frame(jnp.asarray(d))) for d in d0])
+    np.testing.assert_allclose(three.bond_frames(d0), ref, rtol=0, atol=1e-15)
 
 
 @pytest.mark.parametrize("angle", [0.3, 2.0, np.pi, 3.5, 5.9, 2 * np.pi + 0.4])

@@ -22,7 +22,7 @@ from jaxdem.dims import three
 from jaxdem.engine import native
 from jaxdem.engine.beam import Coef, equivalent_stress
 from jaxdem.engine.boundary import Boundary
-from jaxdem.engine.state import Geometry, State, bond_table, pytree_dataclass
+from jaxdem.engine.state import Geometry, State, bond_table
 from jaxdem.sample import cubic_lattice
 
 pytestmark = pytest.mark.native
@@ -41,32 +41,10 @@ def _geometry(x0, pairs, dtype=jnp.float64, strength_scale=None):
                    L0=f(np.linalg.norm(d0, axis=1)),
                    table=jnp.asarray(bond_table(pairs, len(x0))), mean_radius=f(1.0),
                    volume_ratio=f(1.0))
-    extra = {}
-    if "frame" in {fl.name for fl in dataclasses.fields(Geometry)}:  # the engine's 3D geometry
-        extra["frame"] = f(jax.vmap(three.reference_frame)(jnp.asarray(d0)))
+    extra = dict(frame=f(jax.vmap(three.reference_frame)(jnp.asarray(d0))))
     if strength_scale is not None:
         extra["strength_scale"] = f(strength_scale)
-    if "frame" in extra:
-        return dataclasses.replace(geo, **extra)
-    return _with(geo, **extra)  # the kernel builds C0 itself when the geometry has no frame
-
-
-@pytree_dataclass
-class _Geo3(Geometry):  # noqa: D101  (Geometry + the 3D fields, until main has them)
-    frame: jax.Array = None
-    strength_scale: jax.Array = None
-
-
-def _with(geo, **kw):
-    return _Geo3(**{fl.name: getattr(geo, fl.name) for fl in dataclasses.fields(geo)}, **kw)
-
-
-_HAS_TWIST = "k_twist" in {fl.name for fl in dataclasses.fields(Coef)}
-
-
-@pytree_dataclass
-class _Coef3(Coef):  # noqa: D101  (Coef + k_twist, until main has it)
-    k_twist: jax.Array = None
+    return dataclasses.replace(geo, **extra)
 
 
 def _coef(geo, dtype=jnp.float64, strength=1.0, dt=1.0):
@@ -79,7 +57,7 @@ def _coef(geo, dtype=jnp.float64, strength=1.0, dt=1.0):
     kw = dict(inv_m=c(1 / m), inv_J=c(1 / J), mass=c(m), inertia=c(J), EA=c(E_B * A), EI=c(E_B * I),
               A=c(A), I=c(I), rb=c(RB), strength=c(strength), dt=c(dt), k_axial=c(E_B * A / L0),
               k_bend=c(2 * E_B * I / L0), k_twist=c(G * 2 * I / L0))
-    return (Coef if _HAS_TWIST else _Coef3)(**kw)
+    return Coef(**kw)
 
 
 def _unit_quats(n, max_angle):
@@ -236,8 +214,7 @@ def test_strength_scale_in_2d():
     s_b[::11] = 0.0
     strength = float(np.quantile(sigma, 0.5))
     coef = dataclasses.replace(coef, strength=jnp.asarray(strength))
-    geo_s = _with(geo, strength_scale=jnp.asarray(s_b)) if not hasattr(geo, "strength_scale") \
-        else dataclasses.replace(geo, strength_scale=jnp.asarray(s_b))
+    geo_s = dataclasses.replace(geo, strength_scale=jnp.asarray(s_b))
     _, _, new = native.particle_forces(st.u, st.rot, st.intact, geo_s, coef, True)
     np.testing.assert_array_equal(np.asarray(new), sigma <= strength * s_b)
 
@@ -345,7 +322,7 @@ def test_refusals_in_3d():
     coef = _coef(geo)
     native.check(geo, coef, _Cfg(), b, jnp.float64)  # implemented: nothing refused
     with pytest.raises(native.NativeUnavailable, match="k_twist"):
-        native.check(geo, dataclasses.replace(coef, k_twist=None) if hasattr(coef, "k_twist") else coef)
+        native.check(geo, dataclasses.replace(coef, k_twist=None))
     with pytest.raises(native.NativeUnavailable, match="axis of 0 … 2, not 3"):
         native.check(geo, coef, _Cfg(), dataclasses.replace(b, axis=3))
 

@@ -203,54 +203,53 @@ def _law_scalars(coef, dtype, dim=2):
 def _scale(geo, dtype):
     """(strength_scale operand, scaled): the per-bond factor s_b, or a (1,) placeholder
     when the geometry has none (all ones)."""
-    s = getattr(geo, "strength_scale", None)
+    s = geo.strength_scale
     if s is None:
         return jnp.ones((1,), dtype), False
     return jnp.asarray(s, dtype), True
 
 
-def _frame(geo, dtype):
-    """C0 (M, 3, 3) = [e0, a0, b0] as columns: geo.frame, else built as jaxdem.dims.three."""
-    fr = getattr(geo, "frame", None)
-    if fr is None:
-        from jaxdem.dims import three
-        fr = jax.vmap(three.reference_frame)(geo.d0)
-    return jnp.asarray(fr, dtype)
-
-
-def _bond_operands3(geo, coef, dtype):
+def _law_operands(geo, coef, dtype):
+    """The bond law's operands in the kernel's order: i, j, d0, L0, k_A, k_B (2D); i, j,
+    d0, L0, k_A, k_T, k_B, C0 (3D)."""
     c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
-    return (geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_twist),
-            c(coef.k_bend), _frame(geo, dtype))
+    base = (geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial))
+    if geo.dim == 3:
+        return base + (c(coef.k_twist), c(coef.k_bend), c(geo.frame))  # C0 = [e0, a0, b0]
+    return base + (c(coef.k_bend),)
 
 
-def _call3(u, rot, intact, geo, coef, breaking: bool):
-    dt = u.dtype
-    scalars = jnp.stack(_law_scalars(coef, dt, 3))
-    sscale, scaled = _scale(geo, dt)
-    n, m = rot.shape[0], geo.L0.shape[0]
-    vec = jax.ShapeDtypeStruct((n, 3), dt)
-    out = (vec, vec, jax.ShapeDtypeStruct((m,), jnp.bool_), jax.ShapeDtypeStruct((2 * m + 1, 6), dt))
-    call = jax.ffi.ffi_call(_TARGETS3[jnp.dtype(dt)], out, vmap_method="broadcast_all")
-    f, tau, new_intact, _ = call(u, rot, intact, *_bond_operands3(geo, coef, dt), sscale,
-                                 geo.table, scalars, breaking=bool(breaking), scaled=scaled)
-    return f, tau, new_intact
+def _bond_operands(geo, coef, dtype):
+    """(operands, scaled) of the force pass and the step: the law's operands with the end
+    table and the strength factors (2D: table, s_b; 3D: s_b, table)."""
+    sscale, scaled = _scale(geo, dtype)
+    tail = (sscale, geo.table) if geo.dim == 3 else (geo.table, sscale)
+    return _law_operands(geo, coef, dtype) + tail, scaled
+
+
+def _targets(dim):
+    """(force, step, energy) target names by dtype for the dimension."""
+    if dim == 3:
+        return _TARGETS3, _STEP_TARGETS3, _ENERGY_TARGETS3
+    return _TARGETS, _STEP_TARGETS, _ENERGY_TARGETS
+
+
+def _ends(m, dim, dtype):
+    """The kernel's per-bond-end record: 2M + 1 rows of the DOFs' loads (3 in 2D, 6 in 3D)."""
+    return jax.ShapeDtypeStruct((2 * m + 1, 3 * (dim - 1)), dtype)
 
 
 def _call(u, rot, intact, geo, coef, breaking: bool):
-    if geo.dim == 3:
-        return _call3(u, rot, intact, geo, coef, breaking)
     dt = u.dtype
-    scalars = jnp.stack(_law_scalars(coef, dt))
-    sscale, scaled = _scale(geo, dt)
+    scalars = jnp.stack(_law_scalars(coef, dt, geo.dim))
+    bonds, scaled = _bond_operands(geo, coef, dt)
     n, m = rot.shape[0], geo.L0.shape[0]
-    out = (jax.ShapeDtypeStruct((n, 2), dt), jax.ShapeDtypeStruct((n,), dt),
-           jax.ShapeDtypeStruct((m,), jnp.bool_), jax.ShapeDtypeStruct((2 * m + 1, 3), dt))
-    call = jax.ffi.ffi_call(_TARGETS[jnp.dtype(dt)], out, vmap_method="broadcast_all")
-    f, tau, new_intact, _ = call(u, rot, intact, geo.i, geo.j, geo.d0.astype(dt),
-                                 geo.L0.astype(dt), coef.k_axial.astype(dt),
-                                 coef.k_bend.astype(dt), geo.table, sscale, scalars,
-                                 breaking=bool(breaking), scaled=scaled)
+    spin = jax.ShapeDtypeStruct((n,) + ((3,) if geo.dim == 3 else ()), dt)  # τ: θ's or ω's shape
+    out = (jax.ShapeDtypeStruct((n, geo.dim), dt), spin, jax.ShapeDtypeStruct((m,), jnp.bool_),
+           _ends(m, geo.dim, dt))
+    call = jax.ffi.ffi_call(_targets(geo.dim)[0][jnp.dtype(dt)], out, vmap_method="broadcast_all")
+    f, tau, new_intact, _ = call(u, rot, intact, *bonds, scalars, breaking=bool(breaking),
+                                 scaled=scaled)
     return f, tau, new_intact
 
 
@@ -274,50 +273,25 @@ def particle_forces(u, rot, intact, geo, coef, breaking: bool, reduction: str = 
     return _forces(u, rot, intact, geo, coef, breaking)
 
 
-def _step_call3(state, geo, coef, boundary, cfg):
-    dt, dtype = coef.dt, state.u.dtype
-    t = (state.step + 1).astype(dt.dtype) * dt  # as jaxdem.engine.step
-    U, V = boundary.motion(t, cfg.units)
-    scalars = jnp.stack(_law_scalars(coef, dtype, 3) + [jnp.asarray(x, dtype) for x in (dt, U, V)])
-    sscale, scaled = _scale(geo, dtype)
-    n, m = state.rot.shape[0], geo.L0.shape[0]
-    vec = jax.ShapeDtypeStruct((n, 3), dtype)
-    out = (vec, jax.ShapeDtypeStruct((n, 4), dtype), vec, vec, vec, vec,
-           jax.ShapeDtypeStruct((m,), jnp.bool_), jax.ShapeDtypeStruct((2 * m + 1, 6), dtype))
-    call = jax.ffi.ffi_call(_STEP_TARGETS3[jnp.dtype(dtype)], out, vmap_method="broadcast_all",
-                            input_output_aliases={k: k for k in range(7)})
-    c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
-    u, rot, v, omega, f, tau, intact, _ = call(
-        state.u, state.rot, state.v, state.omega, state.f, state.tau, state.intact,
-        *_bond_operands3(geo, coef, dtype), sscale, geo.table, c(coef.inv_m), c(coef.inv_J),
-        boundary.fixed, boundary.moving, scalars,
-        breaking=bool(cfg.breaking), scaled=scaled, axis=int(boundary.axis))
-    return type(state)(u=u, rot=rot, v=v, omega=omega, f=f, tau=tau, intact=intact,
-                       step=state.step + 1)
-
-
 def _step_call(state, geo, coef, boundary, cfg):
-    if geo.dim == 3:
-        return _step_call3(state, geo, coef, boundary, cfg)
     dt, dtype = coef.dt, state.u.dtype
     t = (state.step + 1).astype(dt.dtype) * dt  # as jaxdem.engine.step
     U, V = boundary.motion(t, cfg.units)
-    scalars = jnp.stack(_law_scalars(coef, dtype) + [jnp.asarray(x, dtype) for x in (dt, U, V)])
-    n, m = state.rot.shape[0], geo.L0.shape[0]
-    vec, col = jax.ShapeDtypeStruct((n, 2), dtype), jax.ShapeDtypeStruct((n,), dtype)
-    out = (vec, col, vec, col, vec, col, jax.ShapeDtypeStruct((m,), jnp.bool_),
-           jax.ShapeDtypeStruct((2 * m + 1, 3), dtype))
+    scalars = jnp.stack(_law_scalars(coef, dtype, geo.dim) + [jnp.asarray(x, dtype) for x in (dt, U, V)])
+    bonds, scaled = _bond_operands(geo, coef, dtype)
+    m = geo.L0.shape[0]
+    fields = (state.u, state.rot, state.v, state.omega, state.f, state.tau)
+    out = tuple(jax.ShapeDtypeStruct(x.shape, dtype) for x in fields) + (
+        jax.ShapeDtypeStruct((m,), jnp.bool_), _ends(m, geo.dim, dtype))
     # state in place: without the aliases XLA copied the seven new state arrays back into
     # the scan carry every step (≈ 100 µs a step on 26 k DEs). Safe: every phase writes
     # only entries it has read (drift: its DE; bonds: their mask; reduce: f, τ of its DE).
-    call = jax.ffi.ffi_call(_STEP_TARGETS[jnp.dtype(dtype)], out, vmap_method="broadcast_all",
+    call = jax.ffi.ffi_call(_targets(geo.dim)[1][jnp.dtype(dtype)], out, vmap_method="broadcast_all",
                             input_output_aliases={k: k for k in range(7)})
     c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
-    sscale, scaled = _scale(geo, dtype)
     u, rot, v, omega, f, tau, intact, _ = call(
-        state.u, state.rot, state.v, state.omega, state.f, state.tau, state.intact,
-        geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_bend), geo.table,
-        sscale, c(coef.inv_m), c(coef.inv_J), boundary.fixed, boundary.moving, scalars,
+        *fields, state.intact, *bonds, c(coef.inv_m), c(coef.inv_J),
+        boundary.fixed, boundary.moving, scalars,
         breaking=bool(cfg.breaking), scaled=scaled, axis=int(boundary.axis))
     return type(state)(u=u, rot=rot, v=v, omega=omega, f=f, tau=tau, intact=intact,
                        step=state.step + 1)
@@ -344,14 +318,9 @@ def step(state, geo, coef: Coef, boundary: Boundary, cfg):
 @jax.custom_jvp
 def _energy(u, rot, intact, geo, coef):
     dtype = u.dtype
-    c = lambda x: jnp.asarray(x, dtype)  # noqa: E731
-    out = jax.ShapeDtypeStruct(geo.L0.shape, dtype)
-    if geo.dim == 3:
-        call = jax.ffi.ffi_call(_ENERGY_TARGETS3[jnp.dtype(dtype)], out, vmap_method="broadcast_all")
-        U = call(u, rot, *_bond_operands3(geo, coef, dtype))
-        return jnp.sum(jnp.where(intact, U, 0.0))
-    call = jax.ffi.ffi_call(_ENERGY_TARGETS[jnp.dtype(dtype)], out, vmap_method="broadcast_all")
-    U = call(u, rot, geo.i, geo.j, c(geo.d0), c(geo.L0), c(coef.k_axial), c(coef.k_bend))
+    call = jax.ffi.ffi_call(_targets(geo.dim)[2][jnp.dtype(dtype)],
+                            jax.ShapeDtypeStruct(geo.L0.shape, dtype), vmap_method="broadcast_all")
+    U = call(u, rot, *_law_operands(geo, coef, dtype))
     return jnp.sum(jnp.where(intact, U, 0.0))
 
 
