@@ -79,6 +79,7 @@ template <typename T>
 struct Args {
   using Real = T;
   static constexpr int kEnd = 3;  // values per bond end in `ends`
+  static constexpr int kPad = 2 * kEnd, kPadLen = kEnd;  // the zero row 2M
   const T* u;      // (N, 2)
   const T* theta;  // (N,)
   const bool* intact;
@@ -273,7 +274,10 @@ void particles(const Args<T>& a, int64_t lo, int64_t hi) {
 template <typename T>
 struct Args3 {
   using Real = T;
-  static constexpr int kEnd = 6;  // [f (3), moment (3)] per bond end
+  // `ends` (2M + 1 rows of 6) holds one record a bond, [f_i, m_i, m_j] (9; f_j = −f_i,
+  // 25 % less to write and read than a row per end), and a zero record M: table entry e
+  // reads bond e's i end, bond e − M's j end, or (2M) the zeros.
+  static constexpr int kPad = 9, kPadLen = 9;
   const T* u = nullptr;      // (N, 3)
   const T* q = nullptr;      // (N, 4)
   const bool* intact = nullptr;
@@ -578,80 +582,180 @@ JAXDEM_INLINE void loads3(const Kin3<T>& K, const T* C0, T ka, T kt, T kb, T* fi
   }
 }
 
-// Bonds in blocks of kBlock3: a scalar loop gathers each bond's DE data and constants into
-// columns (the last bond repeated up to a multiple of W), the law runs on W lanes at a
-// time, and a scalar loop writes the masked end loads.
+// Bonds W at a time (W lanes), in blocks of kBlock3: load the group's DE data and
+// constants into lanes, run the law, write the masked records (one a bond: [f_i, m_i, m_j],
+// f_j = −f_i; the DE pass picks the end and the sign).
 constexpr int64_t kBlock3 = 64;
 enum { kDu = 0, kQi = 3, kQj = 7, kD0 = 11, kL0 = 14, kC0 = 15, kKa = 24, kKt = 25, kKb = 26, kCols = 27 };
 
+template <typename V>
+struct Group3 {
+  V du[3], qi[4], qj[4], d0[3], L0, C0[9], ka, kt, kb;
+};
 
+// bonds b .. b + W − 1 (the last valid one repeated past nvalid) into lanes: scalar loads
+// into columns. Not auto-vectorised: GCC's gather version was slower (−30 % CPU time
+// without it, AMD EPYC, AVX2).
+template <typename T, typename V>
+JAXDEM_INLINE void load_group_scalar(const Args3<T>& a, int64_t b, int64_t nvalid, Group3<V>& G) {
+  constexpr int64_t W = sizeof(V) / sizeof(T);
+  alignas(64) T t[kCols][W];
+  for (int64_t k = 0; k < W; ++k) {
+    const int64_t e = b + std::min(k, nvalid - 1);
+    const int64_t i = a.bi[e], j = a.bj[e];
+    for (int c = 0; c < 3; ++c) t[kDu + c][k] = a.u[3 * j + c] - a.u[3 * i + c];
+    for (int c = 0; c < 4; ++c) {
+      t[kQi + c][k] = a.q[4 * i + c];
+      t[kQj + c][k] = a.q[4 * j + c];
+    }
+    for (int c = 0; c < 3; ++c) t[kD0 + c][k] = a.d0[3 * e + c];
+    t[kL0][k] = a.L0[e];
+    for (int c = 0; c < 9; ++c) t[kC0 + c][k] = a.frame[9 * e + c];
+    t[kKa][k] = a.ka[e]; t[kKt][k] = a.kt[e]; t[kKb][k] = a.kb[e];
+  }
+  auto col = [&](int c) { return *reinterpret_cast<const V*>(&t[c][0]); };
+  for (int c = 0; c < 3; ++c) { G.du[c] = col(kDu + c); G.d0[c] = col(kD0 + c); }
+  for (int c = 0; c < 4; ++c) { G.qi[c] = col(kQi + c); G.qj[c] = col(kQj + c); }
+  for (int c = 0; c < 9; ++c) G.C0[c] = col(kC0 + c);
+  G.L0 = col(kL0); G.ka = col(kKa); G.kt = col(kKt); G.kb = col(kKb);
+}
+
+template <typename T, typename V>
+__attribute__((noinline, optimize("no-tree-vectorize")))
+void load_group_slow(const Args3<T>& a, int64_t b, int64_t nvalid, Group3<V>& G) {
+  load_group_scalar<T, V>(a, b, nvalid, G);
+}
+
+#if defined(__AVX2__) && !defined(__AVX512F__)
+// AVX2, 4 doubles: the DE data and the bond constants as rows of 4 bonds, transposed in
+// registers (loads of whole rows instead of 27 scalar loads and stores a bond).
+// rows r0..r3 (4 bonds × 4 doubles) → columns c0..c3
+JAXDEM_INLINE void tr4(__m256d r0, __m256d r1, __m256d r2, __m256d r3, VecD* c) {
+  const __m256d t0 = _mm256_unpacklo_pd(r0, r1), t1 = _mm256_unpackhi_pd(r0, r1);
+  const __m256d t2 = _mm256_unpacklo_pd(r2, r3), t3 = _mm256_unpackhi_pd(r2, r3);
+  c[0] = (VecD)_mm256_permute2f128_pd(t0, t2, 0x20);
+  c[1] = (VecD)_mm256_permute2f128_pd(t1, t3, 0x20);
+  c[2] = (VecD)_mm256_permute2f128_pd(t0, t2, 0x31);
+  c[3] = (VecD)_mm256_permute2f128_pd(t1, t3, 0x31);
+}
+JAXDEM_INLINE void load_group(const Args3<double>& a, int64_t b, int64_t nvalid, Group3<VecD>& G) {
+  if (nvalid < 4) return load_group_slow<double, VecD>(a, b, nvalid, G);
+  const __m256i m3 = _mm256_set_epi64x(0, -1, -1, -1);
+  const int64_t i0 = a.bi[b], i1 = a.bi[b + 1], i2 = a.bi[b + 2], i3 = a.bi[b + 3];
+  const int64_t j0 = a.bj[b], j1 = a.bj[b + 1], j2 = a.bj[b + 2], j3 = a.bj[b + 3];
+  const double* u = a.u;
+  auto du = [&](int64_t i, int64_t j) {
+    return _mm256_sub_pd(_mm256_maskload_pd(u + 3 * j, m3), _mm256_maskload_pd(u + 3 * i, m3));
+  };
+  VecD c[4];
+  tr4(du(i0, j0), du(i1, j1), du(i2, j2), du(i3, j3), c);
+  G.du[0] = c[0]; G.du[1] = c[1]; G.du[2] = c[2];
+  const double* q = a.q;
+  tr4(_mm256_loadu_pd(q + 4 * i0), _mm256_loadu_pd(q + 4 * i1), _mm256_loadu_pd(q + 4 * i2),
+      _mm256_loadu_pd(q + 4 * i3), G.qi);
+  tr4(_mm256_loadu_pd(q + 4 * j0), _mm256_loadu_pd(q + 4 * j1), _mm256_loadu_pd(q + 4 * j2),
+      _mm256_loadu_pd(q + 4 * j3), G.qj);
+  const double* d0 = a.d0 + 3 * b;
+  tr4(_mm256_maskload_pd(d0, m3), _mm256_maskload_pd(d0 + 3, m3), _mm256_maskload_pd(d0 + 6, m3),
+      _mm256_maskload_pd(d0 + 9, m3), c);
+  G.d0[0] = c[0]; G.d0[1] = c[1]; G.d0[2] = c[2];
+  const double* F = a.frame + 9 * b;
+  tr4(_mm256_loadu_pd(F), _mm256_loadu_pd(F + 9), _mm256_loadu_pd(F + 18), _mm256_loadu_pd(F + 27), G.C0);
+  tr4(_mm256_loadu_pd(F + 4), _mm256_loadu_pd(F + 13), _mm256_loadu_pd(F + 22), _mm256_loadu_pd(F + 31), G.C0 + 4);
+  G.C0[8] = (VecD)_mm256_set_pd(F[35], F[26], F[17], F[8]);
+  G.L0 = (VecD)_mm256_loadu_pd(a.L0 + b);
+  G.ka = (VecD)_mm256_loadu_pd(a.ka + b);
+  G.kt = (VecD)_mm256_loadu_pd(a.kt + b);
+  G.kb = (VecD)_mm256_loadu_pd(a.kb + b);
+}
+#endif
+template <typename T, typename V>
+JAXDEM_INLINE void load_group(const Args3<T>& a, int64_t b, int64_t nvalid, Group3<V>& G) {
+  load_group_slow<T, V>(a, b, nvalid, G);
+}
+// Masked end loads of bonds b .. b + nvalid − 1 (at most W) from the law's lanes: ok =
+// intact and σ_eq <= s_b σ_B^f (a NaN σ_eq breaks the bond, as in JAX).
+template <typename T, bool BREAK, bool SCALED, typename V>
+JAXDEM_INLINE void store_group_scalar(const Args3<T>& a, int64_t b, int64_t nvalid, const V* fi,
+                                      const V* mi, const V* mj, V seq) {
+  constexpr int64_t W = sizeof(V) / sizeof(T);
+  T* __restrict rec = a.ends + 9 * b;
+  for (int64_t k = 0; k < std::min(W, nvalid); ++k) {
+    bool ok = a.intact[b + k];
+    if constexpr (BREAK) {
+      const T limit = SCALED ? a.strength * a.sscale[b + k] : a.strength;
+      ok = ok && (seq[k] <= limit);
+    }
+    a.intact_out[b + k] = ok;
+    for (int c = 0; c < 3; ++c) {
+      rec[9 * k + c] = ok ? fi[c][k] : T(0);
+      rec[9 * k + 3 + c] = ok ? mi[c][k] : T(0);
+      rec[9 * k + 6 + c] = ok ? mj[c][k] : T(0);
+    }
+  }
+}
+
+template <typename T, bool BREAK, bool SCALED, typename V>
+JAXDEM_INLINE void store_group(const Args3<T>& a, int64_t b, int64_t nvalid, const V* fi,
+                               const V* mi, const V* mj, V seq) {
+  store_group_scalar<T, BREAK, SCALED>(a, b, nvalid, fi, mi, mj, seq);
+}
+
+#if defined(__AVX2__) && !defined(__AVX512F__)
+// 4 bonds at once: the mask as lanes, the records transposed back to rows, vector stores
+// (36 contiguous values). Streaming stores were slower on two threads (the DE pass then
+// read from memory what was still in the cache).
+template <bool BREAK, bool SCALED>
+JAXDEM_INLINE void store_group(const Args3<double>& a, int64_t b, int64_t nvalid,
+                               const VecD* fi, const VecD* mi, const VecD* mj, VecD seq) {
+  double* rec = a.ends + 9 * b;
+  if (nvalid < 4)
+    return store_group_scalar<double, BREAK, SCALED>(a, b, nvalid, fi, mi, mj, seq);
+  int32_t in4;
+  __builtin_memcpy(&in4, a.intact + b, 4);
+  __m256d ok = _mm256_castsi256_pd(_mm256_cmpgt_epi64(_mm256_cvtepu8_epi64(_mm_cvtsi32_si128(in4)),
+                                                       _mm256_setzero_si256()));
+  if constexpr (BREAK) {
+    const __m256d limit = SCALED ? _mm256_mul_pd(_mm256_set1_pd(a.strength), _mm256_loadu_pd(a.sscale + b))
+                                 : _mm256_set1_pd(a.strength);
+    ok = _mm256_and_pd(ok, _mm256_cmp_pd((__m256d)seq, limit, _CMP_LE_OQ));
+  }
+  const int bits = _mm256_movemask_pd(ok);
+  bool* out = a.intact_out + b;
+  out[0] = bits & 1; out[1] = (bits >> 1) & 1; out[2] = (bits >> 2) & 1; out[3] = (bits >> 3) & 1;
+  auto m = [&](VecD x) { return _mm256_and_pd((__m256d)x, ok); };
+  VecD R[4], S[4];
+  tr4(m(fi[0]), m(fi[1]), m(fi[2]), m(mi[0]), R);
+  tr4(m(mi[1]), m(mi[2]), m(mj[0]), m(mj[1]), S);
+  const __m256d t = m(mj[2]);
+  for (int k = 0; k < 4; ++k) {
+    _mm256_storeu_pd(rec + 9 * k, (__m256d)R[k]);
+    _mm256_storeu_pd(rec + 9 * k + 4, (__m256d)S[k]);
+    rec[9 * k + 8] = t[k];
+  }
+}
+#endif
 template <typename T, bool BREAK, bool SCALED>
 void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
   using V = typename Lanes<T>::V;
   constexpr int64_t W = sizeof(V) / sizeof(T);
-  const T* __restrict u = a.u;
-  const T* __restrict qq = a.q;
-  alignas(64) T g[kCols][kBlock3];
-  alignas(64) T o[10][kBlock3];  // f_i (3), m_i (3), m_j (3), σ_eq
   const V inv_A = cst<V>(0) + a.inv_A, rb_I = cst<V>(0) + a.rb_I, rb_Jt = cst<V>(0) + a.rb_Jt;
   for (int64_t b0 = lo; b0 < hi; b0 += kBlock3) {
     const int64_t nb = std::min(kBlock3, hi - b0), nv = (nb + W - 1) / W * W;
-    for (int64_t k = 0; k < nv; ++k) {
-      const int64_t b = b0 + std::min(k, nb - 1);
-      const int64_t i = a.bi[b], j = a.bj[b];
-      for (int c = 0; c < 3; ++c) g[kDu + c][k] = u[3 * j + c] - u[3 * i + c];
-      for (int c = 0; c < 4; ++c) {
-        g[kQi + c][k] = qq[4 * i + c];
-        g[kQj + c][k] = qq[4 * j + c];
-      }
-      for (int c = 0; c < 3; ++c) g[kD0 + c][k] = a.d0[3 * b + c];
-      g[kL0][k] = a.L0[b];
-      for (int c = 0; c < 9; ++c) g[kC0 + c][k] = a.frame[9 * b + c];
-      g[kKa][k] = a.ka[b]; g[kKt][k] = a.kt[b]; g[kKb][k] = a.kb[b];
-    }
     for (int64_t k = 0; k < nv; k += W) {
-      auto col = [&](int c) { return *reinterpret_cast<const V*>(&g[c][k]); };
-      const V du[3] = {col(kDu), col(kDu + 1), col(kDu + 2)};
-      const V qi[4] = {col(kQi), col(kQi + 1), col(kQi + 2), col(kQi + 3)};
-      const V qj[4] = {col(kQj), col(kQj + 1), col(kQj + 2), col(kQj + 3)};
-      const V d0[3] = {col(kD0), col(kD0 + 1), col(kD0 + 2)};
-      V C0[9];
-      for (int c = 0; c < 9; ++c) C0[c] = col(kC0 + c);
+      Group3<V> G;
+      load_group(a, b0 + k, nb - k, G);
       Kin3<V> K;
-      kinematics3(du, qi, qj, d0, col(kL0), C0, K);
+      kinematics3(G.du, G.qi, G.qj, G.d0, G.L0, G.C0, K);
       V fi[3], mi[3], mj[3], N, Tq, Mi, Mj;
-      loads3(K, C0, col(kKa), col(kKt), col(kKb), fi, mi, mj, N, Tq, Mi, Mj);
-      auto put = [&](int c, V x) { *reinterpret_cast<V*>(&o[c][k]) = x; };
-      for (int c = 0; c < 3; ++c) {
-        put(c, fi[c]);
-        put(3 + c, mi[c]);
-        put(6 + c, mj[c]);
-      }
+      loads3(K, G.C0, G.ka, G.kt, G.kb, fi, mi, mj, N, Tq, Mi, Mj);
+      V seq = cst<V>(0);
       if constexpr (BREAK) {
         const V sn = N * inv_A + (Mi > Mj ? Mi : Mj) * rb_I;
         const V tq = vabs(Tq) * rb_Jt;
-        put(9, cst<V>(0.5) * (sn + vsqrt(sn * sn + cst<V>(4) * (tq * tq))));
+        seq = cst<V>(0.5) * (sn + vsqrt(sn * sn + cst<V>(4) * (tq * tq)));
       }
-    }
-    const uint8_t* __restrict intact = reinterpret_cast<const uint8_t*>(a.intact + b0);
-    uint8_t* __restrict out = reinterpret_cast<uint8_t*>(a.intact_out + b0);
-    const T* __restrict ss = a.sscale + (SCALED ? b0 : 0);
-    T* __restrict ei = a.ends + 6 * b0;
-    T* __restrict ej = a.ends + 6 * (a.m + b0);
-    for (int64_t k = 0; k < nb; ++k) {
-      bool ok = intact[k];
-      if constexpr (BREAK) {  // σ_eq <= s_b σ_B^f (a NaN σ_eq breaks the bond, as in JAX)
-        const T limit = SCALED ? a.strength * ss[k] : a.strength;
-        ok = ok && (o[9][k] <= limit);
-      }
-      out[k] = static_cast<uint8_t>(ok);
-      for (int c = 0; c < 3; ++c) {
-        const T fc = ok ? o[c][k] : T(0);
-        ei[6 * k + c] = fc;
-        ej[6 * k + c] = -fc;
-        ei[6 * k + 3 + c] = ok ? o[3 + c][k] : T(0);
-        ej[6 * k + 3 + c] = ok ? o[6 + c][k] : T(0);
-      }
+      store_group<T, BREAK, SCALED>(a, b0 + k, nb - k, fi, mi, mj, seq);
     }
   }
 }
@@ -686,9 +790,16 @@ void particles(const Args3<T>& a, int64_t lo, int64_t hi) {
     const int32_t* row = a.table + p * a.k;
     T s[6] = {0, 0, 0, 0, 0, 0};
     for (int64_t r = 0; r < a.k; ++r) {
-      const T* e = a.ends + 6 * static_cast<int64_t>(row[r]);
+      const int64_t e = row[r];  // bond e's i end, or bond e − M's j end (2M: the zero record)
+      const bool side = e >= a.m;
+      const T* rec = a.ends + 9 * (side ? e - a.m : e);
+      const T sg = side ? T(-1) : T(1);  // x + (−1)·y == x − y: the 12-value record's sums
+      const T* mom = rec + (side ? 6 : 3);
       #pragma GCC unroll 16
-      for (int c = 0; c < 6; ++c) s[c] += e[c];
+      for (int c = 0; c < 3; ++c) {
+        s[c] += sg * rec[c];
+        s[3 + c] += mom[c];
+      }
     }
     #pragma GCC unroll 16
     for (int c = 0; c < 3; ++c) {
@@ -817,8 +928,8 @@ template <typename A>
 void run_pass(A& a) {
   using T = typename A::Real;
   if (a.ends) {
-    T* pad = a.ends + A::kEnd * 2 * a.m;
-    for (int c = 0; c < A::kEnd; ++c) pad[c] = T(0);
+    T* pad = a.ends + A::kPad * a.m;
+    for (int c = 0; c < A::kPadLen; ++c) pad[c] = T(0);
   }
   Shared<A> sh;
   sh.a = &a;
