@@ -743,6 +743,14 @@ void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
   for (int64_t b0 = lo; b0 < hi; b0 += kBlock3) {
     const int64_t nb = std::min(kBlock3, hi - b0), nv = (nb + W - 1) / W * W;
     for (int64_t k = 0; k < nv; k += W) {
+      const int64_t b = b0 + k, nk = std::min(W, nb - k);
+      bool any = false;
+      for (int64_t l = 0; l < nk; ++l) any |= a.intact[b + l];
+      if (!any) {  // a group already broken carries nothing: skip its law (fragmented samples)
+        for (int64_t l = 0; l < nk; ++l) a.intact_out[b + l] = false;
+        std::fill(a.ends + 9 * b, a.ends + 9 * (b + nk), T(0));
+        continue;
+      }
       Group3<V> G;
       load_group(a, b0 + k, nb - k, G);
       Kin3<V> K;
