@@ -119,6 +119,22 @@ def _per_bond_error(u, q, geo, coef):
     return np.abs(mine - ref).max(axis=1) / np.abs(ref).max(axis=1), ref
 
 
+def _conditioning(u, q, geo):
+    """Per bond, how round-off in the loads (ours and autodiff's alike) is amplified:
+    the log map's derivatives grow like 1/(π − φ)² as an end rotation φ nears π, and the
+    corotated frame's like 1/|a_raw|² as the mean a-axis ā nears e (a_raw = ā − (ā·e)e)."""
+    u, q = np.asarray(u), np.asarray(q)
+    du = u[geo.j] - u[geo.i]
+    kin = jax.vmap(three.kinematics)(geo.d0, jnp.asarray(du), jnp.asarray(q[geo.i]), jnp.asarray(q[geo.j]))
+    phi = np.maximum(np.linalg.norm(np.asarray(kin[3]), axis=1), np.linalg.norm(np.asarray(kin[4]), axis=1))
+    C0 = np.asarray(geo.frame)
+    R = np.asarray(jax.vmap(three.quat_matrix)(jnp.asarray(q)))
+    abar = 0.5 * (np.einsum("mab,mb->ma", R[geo.i], C0[:, :, 1]) + np.einsum("mab,mb->ma", R[geo.j], C0[:, :, 1]))
+    e = np.asarray(kin[2])
+    a_raw = np.linalg.norm(abar - np.sum(abar * e, axis=1)[:, None] * e, axis=1)
+    return 1.0 / (np.pi - phi) ** 2 + 1.0 / a_raw**2
+
+
 @pytest.mark.parametrize("du_scale,max_angle,tol", [(1e-3, 1e-3, 1e-12), (0.05, 0.3, 1e-12),
                                                     (0.3, 1.5, 1e-12), (0.5, 2.5, 1e-12),
                                                     (0.5, 3.0, 2e-11)])
@@ -127,7 +143,11 @@ def test_bond_loads_are_the_autodiff_gradient(du_scale, max_angle, tol):
     coef = _coef(geo)
     err, ref = _per_bond_error(u, q, geo, coef)
     assert np.isfinite(ref).all()
-    assert err.max() < tol, (err.max(), np.median(err))
+    # near φ = π or ā = e the bound grows with the conditioning (a draw with an end
+    # rotation 1e-4 from π measured 2.8e-9 against eps/(π − φ)² = 1.9e-8)
+    bound = tol + 10 * np.finfo(float).eps * _conditioning(u, q, geo)
+    worst = int(np.argmax(err / bound))
+    assert (err < bound).all(), (err[worst], bound[worst], np.median(err))
 
 
 def test_rigid_rotations_past_pi_load_nothing():
