@@ -235,7 +235,8 @@ def _targets(dim):
 
 
 def _ends(m, dim, dtype):
-    """The kernel's per-bond-end record: 2M + 1 rows of the DOFs' loads (3 in 2D, 6 in 3D)."""
+    """The kernel's scratch for the bond loads: 2M + 1 rows of the DOFs' loads (3 in 2D: a row
+    per bond end; 6 in 3D, where the kernel keeps one 9-value record a bond in the same buffer)."""
     return jax.ShapeDtypeStruct((2 * m + 1, 3 * (dim - 1)), dtype)
 
 

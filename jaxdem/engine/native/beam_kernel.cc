@@ -675,6 +675,11 @@ JAXDEM_INLINE void load_group(const Args3<T>& a, int64_t b, int64_t nvalid, Grou
 }
 // Masked end loads of bonds b .. b + nvalid − 1 (at most W) from the law's lanes: ok =
 // intact and σ_eq <= s_b σ_B^f (a NaN σ_eq breaks the bond, as in JAX).
+template <typename V>
+JAXDEM_INLINE auto lane(const V& x, int64_t k) { return x[k]; }
+JAXDEM_INLINE double lane(double x, int64_t) { return x; }  // one bond at a time (no AVX)
+JAXDEM_INLINE float lane(float x, int64_t) { return x; }
+
 template <typename T, bool BREAK, bool SCALED, typename V>
 JAXDEM_INLINE void store_group_scalar(const Args3<T>& a, int64_t b, int64_t nvalid, const V* fi,
                                       const V* mi, const V* mj, V seq) {
@@ -684,13 +689,13 @@ JAXDEM_INLINE void store_group_scalar(const Args3<T>& a, int64_t b, int64_t nval
     bool ok = a.intact[b + k];
     if constexpr (BREAK) {
       const T limit = SCALED ? a.strength * a.sscale[b + k] : a.strength;
-      ok = ok && (seq[k] <= limit);
+      ok = ok && (lane(seq, k) <= limit);
     }
     a.intact_out[b + k] = ok;
     for (int c = 0; c < 3; ++c) {
-      rec[9 * k + c] = ok ? fi[c][k] : T(0);
-      rec[9 * k + 3 + c] = ok ? mi[c][k] : T(0);
-      rec[9 * k + 6 + c] = ok ? mj[c][k] : T(0);
+      rec[9 * k + c] = ok ? lane(fi[c], k) : T(0);
+      rec[9 * k + 3 + c] = ok ? lane(mi[c], k) : T(0);
+      rec[9 * k + 6 + c] = ok ? lane(mj[c], k) : T(0);
     }
   }
 }
