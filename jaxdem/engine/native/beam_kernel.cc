@@ -553,17 +553,18 @@ JAXDEM_INLINE void kinematics3(const T* du, const T* qi, const T* qj, const T* d
 }
 
 // Loads of one bond from its kinematics: force on i (on j: minus), moments on i and j,
-// and the generalised N, T, |M_i|, |M_j| for the failure criterion.
+// and the generalised N, T and max(|M_i|, |M_j|)² for the failure criterion.
 template <typename T>
 JAXDEM_INLINE void loads3(const Kin3<T>& K, const T* C0, T ka, T kt, T kb, T* fi, T* mi, T* mj,
-                          T& N, T& Tq, T& Mi, T& Mj) {
+                          T& N, T& Tq, T& M2) {
   const T two = cst<T>(2);
   N = ka * K.ext;
   Tq = kt * (K.tj[0] - K.ti[0]);
   const T gi[3] = {-Tq, kb * (two * K.ti[1] + K.tj[1]), kb * (two * K.ti[2] + K.tj[2])};
   const T gj[3] = {Tq, kb * (K.ti[1] + two * K.tj[1]), kb * (K.ti[2] + two * K.tj[2])};
-  Mi = vsqrt(gi[1] * gi[1] + gi[2] * gi[2]);
-  Mj = vsqrt(gj[1] * gj[1] + gj[2] * gj[2]);
+  const T Mi2 = gi[1] * gi[1] + gi[2] * gi[2], Mj2 = gj[1] * gj[1] + gj[2] * gj[2];
+  M2 = Mi2 > Mj2 ? Mi2 : Mj2;  // max |M|² of the ends: √ is monotone and correctly rounded,
+                               // so √M2 is max(|M_i|, |M_j|) bit for bit, with one root
   T hi[3], hj[3];
   log_adjoint(K.ti, K.pi, K.si, K.ci, gi, hi);
   log_adjoint(K.tj, K.pj, K.sj, K.cj, gj, hj);
@@ -760,11 +761,11 @@ void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
       load_group(a, b0 + k, nb - k, G);
       Kin3<V> K;
       kinematics3(G.du, G.qi, G.qj, G.d0, G.L0, G.C0, K);
-      V fi[3], mi[3], mj[3], N, Tq, Mi, Mj;
-      loads3(K, G.C0, G.ka, G.kt, G.kb, fi, mi, mj, N, Tq, Mi, Mj);
+      V fi[3], mi[3], mj[3], N, Tq, M2;
+      loads3(K, G.C0, G.ka, G.kt, G.kb, fi, mi, mj, N, Tq, M2);
       V seq = cst<V>(0);
       if constexpr (BREAK) {
-        const V sn = N * inv_A + (Mi > Mj ? Mi : Mj) * rb_I;
+        const V sn = N * inv_A + vsqrt(M2) * rb_I;
         const V tq = vabs(Tq) * rb_Jt;
         seq = cst<V>(0.5) * (sn + vsqrt(sn * sn + cst<V>(4) * (tq * tq)));
       }
