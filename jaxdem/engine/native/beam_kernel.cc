@@ -492,64 +492,57 @@ struct Kin3 {
 };
 
 template <typename T>
-JAXDEM_INLINE void kinematics3(const T* du, const T* qi, const T* qj, const T* d0, T L0,
-                               const T* C0, Kin3<T>& K) {
+JAXDEM_INLINE void kinematics3(const T* du_w, const T* qi, const T* qj, T L0, const T* C0,
+                               Kin3<T>& K) {
+  // All in the bond frame, where C0 = I, e0, a0, b0 are the unit axes and d0 = (L0, 0, 0):
+  // du and the loads are turned once (C0ᵀ du here, C0 x for the loads by to_world), and
+  // every product with C0 inside the law drops out (Y = δCᵀ C0 is δC's columns as rows).
   const T one = cst<T>(1), two = cst<T>(2), half = cst<T>(0.5);
-  const T d[3] = {d0[0] + du[0], d0[1] + du[1], d0[2] + du[2]};
+  T du[3];
+#pragma GCC unroll 16
+  for (int c = 0; c < 3; ++c) du[c] = C0[c] * du_w[0] + C0[3 + c] * du_w[1] + C0[6 + c] * du_w[2];
+  const T d[3] = {L0 + du[0], du[1], du[2]};
   const T L = vsqrt(dot3(d, d));
   const T Sm = L + L0;
   const T q = one / (L * Sm);
-  K.ext = (two * dot3(d0, du) + dot3(du, du)) * (L * q);
+  K.ext = (two * L0 * du[0] + dot3(du, du)) * (L * q);
   K.inv_L = Sm * q;
-  const T e0[3] = {C0[0], C0[3], C0[6]}, a0[3] = {C0[1], C0[4], C0[7]}, b0[3] = {C0[2], C0[5], C0[8]};
-  T de[3];
-#pragma GCC unroll 16
-  for (int k = 0; k < 3; ++k) {
-    de[k] = (du[k] - e0[k] * K.ext) * K.inv_L;
-    K.e[k] = e0[k] + de[k];
-  }
+  const T de[3] = {(du[0] - K.ext) * K.inv_L, du[1] * K.inv_L, du[2] * K.inv_L};
+  K.e[0] = one + de[0]; K.e[1] = de[1]; K.e[2] = de[2];
   T Si[9], Sj[9];
   delta_frame_local(qi[0], qi[1], qi[2], qi[3], C0, Si);
   delta_frame_local(qj[0], qj[1], qj[2], qj[3], C0, Sj);
+  // S' a-columns: the a-columns of δF_i, δF_j
+  const T sai[3] = {Si[1], Si[4], Si[7]}, saj[3] = {Sj[1], Sj[4], Sj[7]};
   T dab[3], dr[3];
 #pragma GCC unroll 16
-  for (int k = 0; k < 3; ++k) {  // S a0 = C0 (S' column a), the a-column of δF
-    const T sai = C0[3 * k] * Si[1] + C0[3 * k + 1] * Si[4] + C0[3 * k + 2] * Si[7];
-    const T saj = C0[3 * k] * Sj[1] + C0[3 * k + 1] * Sj[4] + C0[3 * k + 2] * Sj[7];
-    K.Fai[k] = a0[k] + sai;
-    K.Faj[k] = a0[k] + saj;
-    dab[k] = half * (sai + saj);
-  }
-  K.ae = dot3(a0, de) + dot3(dab, K.e);
+  for (int k = 0; k < 3; ++k) dab[k] = half * (sai[k] + saj[k]);
+  K.Fai[0] = sai[0]; K.Fai[1] = one + sai[1]; K.Fai[2] = sai[2];
+  K.Faj[0] = saj[0]; K.Faj[1] = one + saj[1]; K.Faj[2] = saj[2];
+  K.ae = de[1] + dot3(dab, K.e);
 #pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) dr[k] = dab[k] - K.ae * K.e[k];
-  const T mm = two * dot3(a0, dr) + dot3(dr, dr);  // |a_raw|² − 1
+  const T mm = two * dr[1] + dot3(dr, dr);  // |a_raw|² − 1
   const T nn = vsqrt(one + mm);
   K.inv_n = one / nn;
   const T shrink = mm * K.inv_n / (one + nn);  // 1 − 1/|a_raw|
-  T da[3], t1[3], t2[3];
-#pragma GCC unroll 16
-  for (int k = 0; k < 3; ++k) {
-    da[k] = dr[k] * K.inv_n - a0[k] * shrink;
-    K.a[k] = a0[k] + da[k];
-  }
+  const T da[3] = {dr[0] * K.inv_n, dr[1] * K.inv_n - shrink, dr[2] * K.inv_n};
+  K.a[0] = da[0]; K.a[1] = one + da[1]; K.a[2] = da[2];
+  T t1[3];
   cross3(de, K.a, t1);
-  cross3(e0, da, t2);
-  T db[3];
-#pragma GCC unroll 16
-  for (int k = 0; k < 3; ++k) {
-    db[k] = t1[k] + t2[k];
-    K.b[k] = b0[k] + db[k];
-  }
-  const T* dC[3] = {de, da, db};
-  T Y[9];  // Y = δCᵀ C0: Y[r][k] = δC_r · C0_k
-#pragma GCC unroll 16
-  for (int r = 0; r < 3; ++r)
-#pragma GCC unroll 16
-    for (int k = 0; k < 3; ++k)
-      Y[3 * r + k] = dC[r][0] * C0[k] + dC[r][1] * C0[3 + k] + dC[r][2] * C0[6 + k];
+  const T db[3] = {t1[0], t1[1] - da[2], t1[2] + da[1]};  // δe × a + e0 × δa
+  K.b[0] = db[0]; K.b[1] = db[1]; K.b[2] = one + db[2];
+  const T Y[9] = {de[0], de[1], de[2], da[0], da[1], da[2], db[0], db[1], db[2]};
   end_rotation(Y, Si, K.ti, K.pi, K.si, K.ci);
   end_rotation(Y, Sj, K.tj, K.pj, K.sj, K.cj);
+}
+
+// x ← C0 x: a bond-frame vector in the world frame
+template <typename T>
+JAXDEM_INLINE void to_world(const T* C0, T* x) {
+  const T y[3] = {x[0], x[1], x[2]};
+#pragma GCC unroll 16
+  for (int r = 0; r < 3; ++r) x[r] = C0[3 * r] * y[0] + C0[3 * r + 1] * y[1] + C0[3 * r + 2] * y[2];
 }
 
 // Loads of one bond from its kinematics: force on i (on j: minus), moments on i and j,
@@ -587,11 +580,11 @@ JAXDEM_INLINE void loads3(const Kin3<T>& K, const T* C0, T ka, T kt, T kb, T* fi
 // constants into lanes, run the law, write the masked records (one a bond: [f_i, m_i, m_j],
 // f_j = −f_i; the DE pass picks the end and the sign).
 constexpr int64_t kBlock3 = 64;
-enum { kDu = 0, kQi = 3, kQj = 7, kD0 = 11, kL0 = 14, kC0 = 15, kKa = 24, kKt = 25, kKb = 26, kCols = 27 };
+enum { kDu = 0, kQi = 3, kQj = 7, kL0 = 11, kC0 = 12, kKa = 21, kKt = 22, kKb = 23, kCols = 24 };
 
 template <typename V>
 struct Group3 {
-  V du[3], qi[4], qj[4], d0[3], L0, C0[9], ka, kt, kb;
+  V du[3], qi[4], qj[4], L0, C0[9], ka, kt, kb;
 };
 
 // bonds b .. b + W − 1 (the last valid one repeated past nvalid) into lanes: scalar loads
@@ -609,13 +602,12 @@ JAXDEM_INLINE void load_group_scalar(const Args3<T>& a, int64_t b, int64_t nvali
       t[kQi + c][k] = a.q[4 * i + c];
       t[kQj + c][k] = a.q[4 * j + c];
     }
-    for (int c = 0; c < 3; ++c) t[kD0 + c][k] = a.d0[3 * e + c];
     t[kL0][k] = a.L0[e];
     for (int c = 0; c < 9; ++c) t[kC0 + c][k] = a.frame[9 * e + c];
     t[kKa][k] = a.ka[e]; t[kKt][k] = a.kt[e]; t[kKb][k] = a.kb[e];
   }
   auto col = [&](int c) { return *reinterpret_cast<const V*>(&t[c][0]); };
-  for (int c = 0; c < 3; ++c) { G.du[c] = col(kDu + c); G.d0[c] = col(kD0 + c); }
+  for (int c = 0; c < 3; ++c) G.du[c] = col(kDu + c);
   for (int c = 0; c < 4; ++c) { G.qi[c] = col(kQi + c); G.qj[c] = col(kQj + c); }
   for (int c = 0; c < 9; ++c) G.C0[c] = col(kC0 + c);
   G.L0 = col(kL0); G.ka = col(kKa); G.kt = col(kKt); G.kb = col(kKb);
@@ -656,10 +648,6 @@ JAXDEM_INLINE void load_group(const Args3<double>& a, int64_t b, int64_t nvalid,
       _mm256_loadu_pd(q + 4 * i3), G.qi);
   tr4(_mm256_loadu_pd(q + 4 * j0), _mm256_loadu_pd(q + 4 * j1), _mm256_loadu_pd(q + 4 * j2),
       _mm256_loadu_pd(q + 4 * j3), G.qj);
-  const double* d0 = a.d0 + 3 * b;
-  tr4(_mm256_maskload_pd(d0, m3), _mm256_maskload_pd(d0 + 3, m3), _mm256_maskload_pd(d0 + 6, m3),
-      _mm256_maskload_pd(d0 + 9, m3), c);
-  G.d0[0] = c[0]; G.d0[1] = c[1]; G.d0[2] = c[2];
   const double* F = a.frame + 9 * b;
   tr4(_mm256_loadu_pd(F), _mm256_loadu_pd(F + 9), _mm256_loadu_pd(F + 18), _mm256_loadu_pd(F + 27), G.C0);
   tr4(_mm256_loadu_pd(F + 4), _mm256_loadu_pd(F + 13), _mm256_loadu_pd(F + 22), _mm256_loadu_pd(F + 31), G.C0 + 4);
@@ -760,9 +748,12 @@ void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
       Group3<V> G;
       load_group(a, b0 + k, nb - k, G);
       Kin3<V> K;
-      kinematics3(G.du, G.qi, G.qj, G.d0, G.L0, G.C0, K);
+      kinematics3(G.du, G.qi, G.qj, G.L0, G.C0, K);
       V fi[3], mi[3], mj[3], N, Tq, M2;
       loads3(K, G.C0, G.ka, G.kt, G.kb, fi, mi, mj, N, Tq, M2);
+      to_world(G.C0, fi);
+      to_world(G.C0, mi);
+      to_world(G.C0, mj);
       V seq = cst<V>(0);
       if constexpr (BREAK) {
         const V sn = N * inv_A + vsqrt(M2) * rb_I;
@@ -781,7 +772,7 @@ void energies(const Args3<T>& a, int64_t lo, int64_t hi) {
     const T du[3] = {a.u[3 * j] - a.u[3 * i], a.u[3 * j + 1] - a.u[3 * i + 1],
                      a.u[3 * j + 2] - a.u[3 * i + 2]};
     Kin3<T> K;
-    kinematics3(du, a.q + 4 * i, a.q + 4 * j, a.d0 + 3 * b, a.L0[b], a.frame + 9 * b, K);
+    kinematics3(du, a.q + 4 * i, a.q + 4 * j, a.L0[b], a.frame + 9 * b, K);
     const T tw = K.tj[0] - K.ti[0];
     T bend = T(0);
     #pragma GCC unroll 16
