@@ -483,8 +483,8 @@ JAXDEM_INLINE void cross3(const T* a, const T* b, T* o) {
   o[0] = a[1] * b[2] - a[2] * b[1]; o[1] = a[2] * b[0] - a[0] * b[2]; o[2] = a[0] * b[1] - a[1] * b[0];
 }
 
-// Kinematics of one bond: ext, 1/L, e, a, b, δC (row-major 3×3: columns δe, δa, δb), δF_i,
-// δF_j, ā·e, 1/|a_raw|, θ_i, θ_j (with φ, sin, cos of each).
+// Kinematics of one bond, its vectors in the bond frame: ext, 1/L, e, a, b, the end frames'
+// a-columns, ā·e, 1/|a_raw|, θ_i, θ_j (with φ, sin, cos of each).
 template <typename T>
 struct Kin3 {
   T ext, inv_L, e[3], a[3], b[3], Fai[3], Faj[3], ae, inv_n;  // Fa: the end frames' a-columns
@@ -545,7 +545,8 @@ JAXDEM_INLINE void to_world(const T* C0, T* x) {
   for (int r = 0; r < 3; ++r) x[r] = C0[3 * r] * y[0] + C0[3 * r + 1] * y[1] + C0[3 * r + 2] * y[2];
 }
 
-// Loads of one bond from its kinematics: force on i (on j: minus), moments on i and j,
+// Loads of one bond from its kinematics, in the bond frame (to_world turns them): force on
+// i (on j: minus), moments on i and j,
 // and the generalised N, T and max(|M_i|, |M_j|)² for the failure criterion.
 template <typename T>
 JAXDEM_INLINE void loads3(const Kin3<T>& K, const T* C0, T ka, T kt, T kb, T* fi, T* mi, T* mj,
