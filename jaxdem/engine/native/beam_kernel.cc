@@ -658,6 +658,41 @@ JAXDEM_INLINE void load_group(const Args3<double>& a, int64_t b, int64_t nvalid,
   G.kt = (VecD)_mm256_loadu_pd(a.kt + b);
   G.kb = (VecD)_mm256_loadu_pd(a.kb + b);
 }
+// AVX2, 8 floats: rows of 4 floats, bond k in the low half and bond k + 4 in the high half
+// of r_k, transposed within the halves → columns c0..c3 over bonds 0..7
+JAXDEM_INLINE void tr4x2(__m256 r0, __m256 r1, __m256 r2, __m256 r3, VecF* c) {
+  const __m256 t0 = _mm256_unpacklo_ps(r0, r1), t1 = _mm256_unpackhi_ps(r0, r1);
+  const __m256 t2 = _mm256_unpacklo_ps(r2, r3), t3 = _mm256_unpackhi_ps(r2, r3);
+  c[0] = (VecF)_mm256_shuffle_ps(t0, t2, _MM_SHUFFLE(1, 0, 1, 0));
+  c[1] = (VecF)_mm256_shuffle_ps(t0, t2, _MM_SHUFFLE(3, 2, 3, 2));
+  c[2] = (VecF)_mm256_shuffle_ps(t1, t3, _MM_SHUFFLE(1, 0, 1, 0));
+  c[3] = (VecF)_mm256_shuffle_ps(t1, t3, _MM_SHUFFLE(3, 2, 3, 2));
+}
+JAXDEM_INLINE void load_group(const Args3<float>& a, int64_t b, int64_t nvalid, Group3<VecF>& G) {
+  if (nvalid < 8) return load_group_slow<float, VecF>(a, b, nvalid, G);
+  const __m128i m3 = _mm_set_epi32(0, -1, -1, -1);
+  int64_t i[8], j[8];
+  for (int k = 0; k < 8; ++k) { i[k] = a.bi[b + k]; j[k] = a.bj[b + k]; }
+  auto pair = [](__m128 lo, __m128 hi) { return _mm256_set_m128(hi, lo); };
+  auto rows = [&](auto row, VecF* c) {
+    tr4x2(pair(row(0), row(4)), pair(row(1), row(5)), pair(row(2), row(6)), pair(row(3), row(7)), c);
+  };
+  const float* u = a.u;
+  const float* q = a.q;
+  VecF c[4];
+  rows([&](int k) { return _mm_sub_ps(_mm_maskload_ps(u + 3 * j[k], m3), _mm_maskload_ps(u + 3 * i[k], m3)); }, c);
+  G.du[0] = c[0]; G.du[1] = c[1]; G.du[2] = c[2];
+  rows([&](int k) { return _mm_loadu_ps(q + 4 * i[k]); }, G.qi);
+  rows([&](int k) { return _mm_loadu_ps(q + 4 * j[k]); }, G.qj);
+  const float* F = a.frame + 9 * b;
+  rows([&](int k) { return _mm_loadu_ps(F + 9 * k); }, G.C0);
+  rows([&](int k) { return _mm_loadu_ps(F + 9 * k + 4); }, G.C0 + 4);
+  G.C0[8] = (VecF)_mm256_set_ps(F[71], F[62], F[53], F[44], F[35], F[26], F[17], F[8]);
+  G.L0 = (VecF)_mm256_loadu_ps(a.L0 + b);
+  G.ka = (VecF)_mm256_loadu_ps(a.ka + b);
+  G.kt = (VecF)_mm256_loadu_ps(a.kt + b);
+  G.kb = (VecF)_mm256_loadu_ps(a.kb + b);
+}
 #endif
 template <typename T, typename V>
 JAXDEM_INLINE void load_group(const Args3<T>& a, int64_t b, int64_t nvalid, Group3<V>& G) {
