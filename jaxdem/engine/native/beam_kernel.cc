@@ -622,7 +622,7 @@ void load_group_slow(const Args3<T>& a, int64_t b, int64_t nvalid, Group3<V>& G)
 
 #if defined(__AVX2__) && !defined(__AVX512F__)
 // AVX2, 4 doubles: the DE data and the bond constants as rows of 4 bonds, transposed in
-// registers (loads of whole rows instead of 27 scalar loads and stores a bond).
+// registers (loads of whole rows instead of a scalar load and store per value).
 // rows r0..r3 (4 bonds × 4 doubles) → columns c0..c3
 JAXDEM_INLINE void tr4(__m256d r0, __m256d r1, __m256d r2, __m256d r3, VecD* c) {
   const __m256d t0 = _mm256_unpacklo_pd(r0, r1), t1 = _mm256_unpackhi_pd(r0, r1);
@@ -698,13 +698,13 @@ template <typename T, typename V>
 JAXDEM_INLINE void load_group(const Args3<T>& a, int64_t b, int64_t nvalid, Group3<V>& G) {
   load_group_slow<T, V>(a, b, nvalid, G);
 }
-// Masked end loads of bonds b .. b + nvalid − 1 (at most W) from the law's lanes: ok =
-// intact and σ_eq <= s_b σ_B^f (a NaN σ_eq breaks the bond, as in JAX).
 template <typename V>
 JAXDEM_INLINE auto lane(const V& x, int64_t k) { return x[k]; }
 JAXDEM_INLINE double lane(double x, int64_t) { return x; }  // one bond at a time (no AVX)
 JAXDEM_INLINE float lane(float x, int64_t) { return x; }
 
+// Masked end loads of bonds b .. b + nvalid − 1 (at most W) from the law's lanes: ok =
+// intact and σ_eq <= s_b σ_B^f (a NaN σ_eq breaks the bond, as in JAX).
 template <typename T, bool BREAK, bool SCALED, typename V>
 JAXDEM_INLINE void store_group_scalar(const Args3<T>& a, int64_t b, int64_t nvalid, const V* fi,
                                       const V* mi, const V* mj, V seq) {
