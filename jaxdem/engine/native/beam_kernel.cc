@@ -549,8 +549,8 @@ JAXDEM_INLINE void to_world(const T* C0, T* x) {
 // i (on j: minus), moments on i and j,
 // and the generalised N, T and max(|M_i|, |M_j|)² for the failure criterion.
 template <typename T>
-JAXDEM_INLINE void loads3(const Kin3<T>& K, const T* C0, T ka, T kt, T kb, T* fi, T* mi, T* mj,
-                          T& N, T& Tq, T& M2) {
+JAXDEM_INLINE void loads3(const Kin3<T>& K, T ka, T kt, T kb, T* fi, T* mi, T* mj, T& N, T& Tq,
+                          T& M2) {
   const T two = cst<T>(2);
   N = ka * K.ext;
   Tq = kt * (K.tj[0] - K.ti[0]);
@@ -577,10 +577,9 @@ JAXDEM_INLINE void loads3(const Kin3<T>& K, const T* C0, T ka, T kt, T kb, T* fi
   }
 }
 
-// Bonds W at a time (W lanes), in blocks of kBlock3: load the group's DE data and
-// constants into lanes, run the law, write the masked records (one a bond: [f_i, m_i, m_j],
-// f_j = −f_i; the DE pass picks the end and the sign).
-constexpr int64_t kBlock3 = 64;
+// Bonds W at a time (W lanes): load the group's DE data and constants into lanes, run the
+// law, write the masked records (one a bond: [f_i, m_i, m_j], f_j = −f_i; the DE pass
+// picks the end and the sign).
 enum { kDu = 0, kQi = 3, kQj = 7, kL0 = 11, kC0 = 12, kKa = 21, kKt = 22, kKb = 23, kCols = 24 };
 
 template <typename V>
@@ -770,34 +769,31 @@ void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
   using V = typename Lanes<T>::V;
   constexpr int64_t W = sizeof(V) / sizeof(T);
   const V inv_A = cst<V>(0) + a.inv_A, rb_I = cst<V>(0) + a.rb_I, rb_Jt = cst<V>(0) + a.rb_Jt;
-  for (int64_t b0 = lo; b0 < hi; b0 += kBlock3) {
-    const int64_t nb = std::min(kBlock3, hi - b0), nv = (nb + W - 1) / W * W;
-    for (int64_t k = 0; k < nv; k += W) {
-      const int64_t b = b0 + k, nk = std::min(W, nb - k);
-      bool any = false;
-      for (int64_t l = 0; l < nk; ++l) any |= a.intact[b + l];
-      if (!any) {  // a group already broken carries nothing: skip its law (fragmented samples)
-        for (int64_t l = 0; l < nk; ++l) a.intact_out[b + l] = false;
-        std::fill(a.ends + 9 * b, a.ends + 9 * (b + nk), T(0));
-        continue;
-      }
-      Group3<V> G;
-      load_group(a, b0 + k, nb - k, G);
-      Kin3<V> K;
-      kinematics3(G.du, G.qi, G.qj, G.L0, G.C0, K);
-      V fi[3], mi[3], mj[3], N, Tq, M2;
-      loads3(K, G.C0, G.ka, G.kt, G.kb, fi, mi, mj, N, Tq, M2);
-      to_world(G.C0, fi);
-      to_world(G.C0, mi);
-      to_world(G.C0, mj);
-      V seq = cst<V>(0);
-      if constexpr (BREAK) {
-        const V sn = N * inv_A + vsqrt(M2) * rb_I;
-        const V tq = vabs(Tq) * rb_Jt;
-        seq = cst<V>(0.5) * (sn + vsqrt(sn * sn + cst<V>(4) * (tq * tq)));
-      }
-      store_group<T, BREAK, SCALED>(a, b0 + k, nb - k, fi, mi, mj, seq);
+  for (int64_t b = lo; b < hi; b += W) {
+    const int64_t nk = std::min(W, hi - b);  // nk < W: the chunk's last group
+    bool any = false;
+    for (int64_t l = 0; l < nk; ++l) any |= a.intact[b + l];
+    if (!any) {  // a group already broken carries nothing: skip its law (fragmented samples)
+      for (int64_t l = 0; l < nk; ++l) a.intact_out[b + l] = false;
+      std::fill(a.ends + 9 * b, a.ends + 9 * (b + nk), T(0));
+      continue;
     }
+    Group3<V> G;
+    load_group(a, b, nk, G);
+    Kin3<V> K;
+    kinematics3(G.du, G.qi, G.qj, G.L0, G.C0, K);
+    V fi[3], mi[3], mj[3], N, Tq, M2;
+    loads3(K, G.ka, G.kt, G.kb, fi, mi, mj, N, Tq, M2);
+    to_world(G.C0, fi);
+    to_world(G.C0, mi);
+    to_world(G.C0, mj);
+    V seq = cst<V>(0);
+    if constexpr (BREAK) {
+      const V sn = N * inv_A + vsqrt(M2) * rb_I;
+      const V tq = vabs(Tq) * rb_Jt;
+      seq = cst<V>(0.5) * (sn + vsqrt(sn * sn + cst<V>(4) * (tq * tq)));
+    }
+    store_group<T, BREAK, SCALED>(a, b, nk, fi, mi, mj, seq);
   }
 }
 
