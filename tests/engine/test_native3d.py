@@ -150,6 +150,30 @@ def test_bond_loads_are_the_autodiff_gradient(du_scale, max_angle, tol):
     assert (err < bound).all(), (err[worst], bound[worst], np.median(err))
 
 
+def test_series_and_exact_log_maps_in_one_sample():
+    """A group of bonds whose end rotations are all below ≈ 0.1 rad takes the series log
+    map (asin(s)/s, β(φ), 1 − 1/|a_raw|, no root or division), any other group the exact
+    one: runs of small bonds, groups mixing both, and rotations either side of the switch
+    (sin² φ = 1e-2) against autodiff."""
+    geo, u, q = _disjoint(600, 0.02, 0.15)
+    du = u[np.asarray(geo.j)] - u[np.asarray(geo.i)]
+    kin = jax.vmap(three.kinematics)(geo.d0, jnp.asarray(du), jnp.asarray(q[np.asarray(geo.i)]),
+                                     jnp.asarray(q[np.asarray(geo.j)]))
+    phi = np.maximum(np.linalg.norm(np.asarray(kin[3]), axis=1), np.linalg.norm(np.asarray(kin[4]), axis=1))
+    small, large = np.flatnonzero(np.sin(phi) ** 2 < 1e-2), np.flatnonzero(np.sin(phi) ** 2 >= 1e-2)
+    near = np.abs(np.sin(phi) ** 2 - 1e-2) < 2e-3
+    assert len(small) > 120 and len(large) > 120 and near[small].sum() > 10 and near[large].sum() > 10
+    # 32 small bonds (whole groups at any width up to 16), then groups of 3 small, 1 large
+    mixed = np.stack([small[32:62], small[62:92], small[92:122], large[:30]], axis=1).ravel()
+    order = np.concatenate([small[:32], mixed, np.setdiff1d(np.arange(geo.n_bonds),
+                                                            np.concatenate([small[:32], mixed]))])
+    idx = np.stack([2 * order, 2 * order + 1], axis=1).ravel()
+    geo2 = _geometry(np.asarray(geo.x0)[idx], np.arange(2 * len(order)).reshape(-1, 2))
+    err, ref = _per_bond_error(u[idx], q[idx], geo2, _coef(geo2))
+    assert np.isfinite(ref).all()
+    assert err.max() < 1e-12, (err.max(), np.median(err))
+
+
 def test_rigid_rotations_past_pi_load_nothing():
     m = 64
     geo, _, _ = _disjoint(m, 0.0, 0.0)

@@ -435,11 +435,11 @@ JAXDEM_INLINE void delta_frame_local(T w, T x, T y, T z, const T* C0, T* Sl) {
   Sl[5] -= tw * v[0]; Sl[6] -= tw * v[1]; Sl[7] += tw * v[0];
 }
 
-// θ = log(I + X) of one end, X = Cᵀ F − I = Y + S' + Y S' (Y = δCᵀ C0, shared by both
-// ends; the same matrix as C0ᵀ δF + δCᵀ F, one 3×3 product instead of two), with φ = |θ|,
-// s = sin φ, c = cos φ
+// X = Cᵀ F − I = Y + S' + Y S' of one end (Y = δCᵀ C0, shared by both ends; the same
+// matrix as C0ᵀ δF + δCᵀ F, one 3×3 product instead of two): its axial vector w = sin φ n
+// and c = cos φ = 1 + tr X / 2
 template <typename T>
-JAXDEM_INLINE void end_rotation(const T* Y, const T* Sl, T* th, T& phi, T& s, T& c) {
+JAXDEM_INLINE void end_axial(const T* Y, const T* Sl, T* w, T& s2, T& c) {
   T X[9];
 #pragma GCC unroll 16
   for (int r = 0; r < 3; ++r)
@@ -448,15 +448,36 @@ JAXDEM_INLINE void end_rotation(const T* Y, const T* Sl, T* th, T& phi, T& s, T&
       X[3 * r + k] = Y[3 * r + k] + Sl[3 * r + k] + Y[3 * r] * Sl[k] + Y[3 * r + 1] * Sl[3 + k] +
                      Y[3 * r + 2] * Sl[6 + k];
   const T half = cst<T>(0.5);
-  const T wx = half * (X[7] - X[5]), wy = half * (X[2] - X[6]), wz = half * (X[3] - X[1]);
-  const T s2 = wx * wx + wy * wy + wz * wz;
+  w[0] = half * (X[7] - X[5]); w[1] = half * (X[2] - X[6]); w[2] = half * (X[3] - X[1]);
+  s2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
   c = cst<T>(1) + half * (X[0] + X[4] + X[8]);
+}
+
+// θ = log(I + X) = (φ / sin φ) w, any φ: φ = atan2(sin φ, cos φ), s = sin φ
+template <typename T>
+JAXDEM_INLINE void end_rotation(const T* w, T s2, T c, T* th, T& phi, T& s) {
   const auto small = (s2 < cst<T>(1e-12)) & (c > cst<T>(0));
   s = vsqrt(s2);
   phi = atan2_nonneg(s, c);
   const T exact = phi / (s > cst<T>(0) ? s : cst<T>(1)), series = cst<T>(1) + s2 * cst<T>(1.0 / 6);
   const T ratio = small ? series : exact;
-  th[0] = ratio * wx; th[1] = ratio * wy; th[2] = ratio * wz;
+  th[0] = ratio * w[0]; th[1] = ratio * w[1]; th[2] = ratio * w[2];
+}
+
+// asin(s)/s = Σ a_k s^(2k): on s² < 1e-2 the terms past a_7 are below 1.2e-18
+constexpr double kAsin[8] = {1.0, 1.0 / 6, 3.0 / 40, 5.0 / 112, 35.0 / 1152, 63.0 / 2816,
+                             231.0 / 13312, 143.0 / 10240};
+constexpr double kSmallRot = 1e-2;  // sin² φ below which (and cos φ > 0) the series serve
+
+// θ for sin² φ < kSmallRot and cos φ > 0 (φ < 0.1002): φ / sin φ = asin(s)/s by its series,
+// no root, arctangent or division; p2 = φ²
+template <typename T>
+JAXDEM_INLINE void end_rotation_small(const T* w, T s2, T* th, T& p2) {
+  T r = cst<T>(kAsin[7]);
+#pragma GCC unroll 16
+  for (int k = 6; k >= 0; --k) r = r * s2 + cst<T>(kAsin[k]);
+  th[0] = r * w[0]; th[1] = r * w[1]; th[2] = r * w[2];
+  p2 = (r * r) * s2;
 }
 
 // h = J_l⁻ᵀ(θ) g = g + ½ θ×g + β θ×(θ×g)
@@ -476,6 +497,18 @@ JAXDEM_INLINE void log_adjoint(const T* th, T phi, T s, T c, const T* g, T* h) {
   for (int k = 0; k < 3; ++k) h[k] = g[k] + cst<T>(0.5) * tg[k] + beta * ttg[k];
 }
 
+// the same for φ² < 0.0101 (end_rotation_small): β by its series alone
+template <typename T>
+JAXDEM_INLINE void log_adjoint_small(const T* th, T p2, const T* g, T* h) {
+  T beta = cst<T>(kBeta[5]);
+#pragma GCC unroll 16
+  for (int k = 4; k >= 0; --k) beta = beta * p2 + cst<T>(kBeta[k]);
+  const T tg[3] = {th[1] * g[2] - th[2] * g[1], th[2] * g[0] - th[0] * g[2], th[0] * g[1] - th[1] * g[0]};
+  const T ttg[3] = {th[1] * tg[2] - th[2] * tg[1], th[2] * tg[0] - th[0] * tg[2], th[0] * tg[1] - th[1] * tg[0]};
+#pragma GCC unroll 16
+  for (int k = 0; k < 3; ++k) h[k] = g[k] + cst<T>(0.5) * tg[k] + beta * ttg[k];
+}
+
 template <typename T>
 JAXDEM_INLINE T dot3(const T* a, const T* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 template <typename T>
@@ -488,8 +521,23 @@ JAXDEM_INLINE void cross3(const T* a, const T* b, T* o) {
 template <typename T>
 struct Kin3 {
   T ext, inv_L, e[3], a[3], b[3], Fai[3], Faj[3], ae, inv_n;  // Fa: the end frames' a-columns
-  T ti[3], tj[3], pi, si, ci, pj, sj, cj;
+  T wi[3], wj[3], s2i, s2j, ci, cj;  // X's axial vectors, sin² φ and cos φ of each end
+  T ti[3], tj[3], pi, si, pj, sj;      // θ_i, θ_j; φ and sin φ (small: φ², unused)
 };
+
+JAXDEM_INLINE bool all_lanes(bool m) { return m; }
+template <typename M>
+JAXDEM_INLINE bool all_lanes(M m) {  // a group-wide branch: every lane's condition holds
+  constexpr int W = sizeof(M) / sizeof(m[0]);
+  bool r = true;
+#pragma GCC unroll 16
+  for (int k = 0; k < W; ++k) r = r && m[k] != 0;
+  return r;
+}
+
+// 1 − 1/√(1 + x) = Σ b_k x^k (k ≥ 1): on |x| < 1e-3 the terms past b_6 are below 4.3e-19 of it
+constexpr double kShrink[6] = {1.0 / 2, -3.0 / 8, 5.0 / 16, -35.0 / 128, 63.0 / 256, -231.0 / 1024};
+constexpr double kSmallShrink = 1e-3;
 
 template <typename T>
 JAXDEM_INLINE void kinematics3(const T* du_w, const T* qi, const T* qj, T L0, const T* C0,
@@ -523,9 +571,18 @@ JAXDEM_INLINE void kinematics3(const T* du_w, const T* qi, const T* qj, T L0, co
 #pragma GCC unroll 16
   for (int k = 0; k < 3; ++k) dr[k] = dab[k] - K.ae * K.e[k];
   const T mm = two * dr[1] + dot3(dr, dr);  // |a_raw|² − 1
-  const T nn = vsqrt(one + mm);
-  K.inv_n = one / nn;
-  const T shrink = mm * K.inv_n / (one + nn);  // 1 − 1/|a_raw|
+  T shrink;  // 1 − 1/|a_raw|
+  if (all_lanes(vabs(mm) < cst<T>(kSmallShrink))) {  // the series: no root, no division
+    T p = cst<T>(kShrink[5]);
+#pragma GCC unroll 16
+    for (int k = 4; k >= 0; --k) p = p * mm + cst<T>(kShrink[k]);
+    shrink = mm * p;
+    K.inv_n = one - shrink;
+  } else {
+    const T nn = vsqrt(one + mm);
+    K.inv_n = one / nn;
+    shrink = mm * K.inv_n / (one + nn);
+  }
   const T da[3] = {dr[0] * K.inv_n, dr[1] * K.inv_n - shrink, dr[2] * K.inv_n};
   K.a[0] = da[0]; K.a[1] = one + da[1]; K.a[2] = da[2];
   T t1[3];
@@ -533,8 +590,26 @@ JAXDEM_INLINE void kinematics3(const T* du_w, const T* qi, const T* qj, T L0, co
   const T db[3] = {t1[0], t1[1] - da[2], t1[2] + da[1]};  // δe × a + e0 × δa
   K.b[0] = db[0]; K.b[1] = db[1]; K.b[2] = one + db[2];
   const T Y[9] = {de[0], de[1], de[2], da[0], da[1], da[2], db[0], db[1], db[2]};
-  end_rotation(Y, Si, K.ti, K.pi, K.si, K.ci);
-  end_rotation(Y, Sj, K.tj, K.pj, K.sj, K.cj);
+  end_axial(Y, Si, K.wi, K.s2i, K.ci);
+  end_axial(Y, Sj, K.wj, K.s2j, K.cj);
+}
+
+// whether both ends of every lane are small rotations (end_rotation_small)
+template <typename T>
+JAXDEM_INLINE bool small_rotations(const Kin3<T>& K) {
+  const T lim = cst<T>(kSmallRot), zero = cst<T>(0);
+  return all_lanes((K.s2i < lim) & (K.ci > zero) & (K.s2j < lim) & (K.cj > zero));
+}
+
+template <bool SMALL, typename T>
+JAXDEM_INLINE void end_rotations(Kin3<T>& K) {
+  if constexpr (SMALL) {
+    end_rotation_small(K.wi, K.s2i, K.ti, K.pi);
+    end_rotation_small(K.wj, K.s2j, K.tj, K.pj);
+  } else {
+    end_rotation(K.wi, K.s2i, K.ci, K.ti, K.pi, K.si);
+    end_rotation(K.wj, K.s2j, K.cj, K.tj, K.pj, K.sj);
+  }
 }
 
 // x ← C0 x: a bond-frame vector in the world frame
@@ -548,7 +623,7 @@ JAXDEM_INLINE void to_world(const T* C0, T* x) {
 // Loads of one bond from its kinematics, in the bond frame (to_world turns them): force on
 // i (on j: minus), moments on i and j,
 // and the generalised N, T and max(|M_i|, |M_j|)² for the failure criterion.
-template <typename T>
+template <bool SMALL, typename T>
 JAXDEM_INLINE void loads3(const Kin3<T>& K, T ka, T kt, T kb, T* fi, T* mi, T* mj, T& N, T& Tq,
                           T& M2) {
   const T two = cst<T>(2);
@@ -560,8 +635,13 @@ JAXDEM_INLINE void loads3(const Kin3<T>& K, T ka, T kt, T kb, T* fi, T* mi, T* m
   M2 = Mi2 > Mj2 ? Mi2 : Mj2;  // max |M|² of the ends: √ is monotone and correctly rounded,
                                // so √M2 is max(|M_i|, |M_j|) bit for bit, with one root
   T hi[3], hj[3];
-  log_adjoint(K.ti, K.pi, K.si, K.ci, gi, hi);
-  log_adjoint(K.tj, K.pj, K.sj, K.cj, gj, hj);
+  if constexpr (SMALL) {
+    log_adjoint_small(K.ti, K.pi, gi, hi);
+    log_adjoint_small(K.tj, K.pj, gj, hj);
+  } else {
+    log_adjoint(K.ti, K.pi, K.si, K.ci, gi, hi);
+    log_adjoint(K.tj, K.pj, K.sj, K.cj, gj, hj);
+  }
   const T H0 = hi[0] + hj[0], H1 = hi[1] + hj[1], H2 = hi[2] + hj[2];
   const T cb = (H0 * K.ae * K.inv_n + H1) * K.inv_L, ca = H2 * K.inv_L;
 #pragma GCC unroll 16
@@ -783,7 +863,13 @@ void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
     Kin3<V> K;
     kinematics3(G.du, G.qi, G.qj, G.L0, G.C0, K);
     V fi[3], mi[3], mj[3], N, Tq, M2;
-    loads3(K, G.ka, G.kt, G.kb, fi, mi, mj, N, Tq, M2);
+    if (small_rotations(K)) {
+      end_rotations<true>(K);
+      loads3<true>(K, G.ka, G.kt, G.kb, fi, mi, mj, N, Tq, M2);
+    } else {
+      end_rotations<false>(K);
+      loads3<false>(K, G.ka, G.kt, G.kb, fi, mi, mj, N, Tq, M2);
+    }
     to_world(G.C0, fi);
     to_world(G.C0, mi);
     to_world(G.C0, mj);
@@ -805,6 +891,7 @@ void energies(const Args3<T>& a, int64_t lo, int64_t hi) {
                      a.u[3 * j + 2] - a.u[3 * i + 2]};
     Kin3<T> K;
     kinematics3(du, a.q + 4 * i, a.q + 4 * j, a.L0[b], a.frame + 9 * b, K);
+    end_rotations<false>(K);
     const T tw = K.tj[0] - K.ti[0];
     T bend = T(0);
     #pragma GCC unroll 16
