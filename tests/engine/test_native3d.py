@@ -347,6 +347,32 @@ def test_step_matches_the_reference_step_through_fracture():
     assert int(n.step) == 300
 
 
+@pytest.mark.parametrize("axis", [0, 1])
+def test_one_step_with_every_drift_branch(axis):
+    """The drift takes DEs four at a time in lanes (AVX2) and falls back to one at a time
+    where a rotation step |Δt ω½|² ≥ 1e-2 needs libm's sin and cos: spins in the series'
+    tiny range, its Taylor range and past it, mixed within groups of four, and a pull along
+    x or y (the prescribed component of the fixed DEs), one step against the reference."""
+    geo, b, st = _pulled_lattice()
+    x = np.asarray(geo.x0)[:, axis]
+    b = dataclasses.replace(b, fixed=jnp.asarray((x < 1.0) | (x > x.max() - 1.0)),
+                            moving=jnp.asarray(x > x.max() - 1.0), axis=axis)
+    nd = geo.n_particles
+    scale = np.array([1e-8, 1e-3, 0.3])[RNG.integers(0, 3, nd)]  # |Δt ω| ≈ 2e-8, 2e-3, 0.6
+    scale[:8] = [1e-3, 1e-3, 1e-3, 1e-3, 1e-8, 1e-3, 0.3, 1e-3]
+    st = dataclasses.replace(st, omega=jnp.asarray(scale[:, None] * RNG.normal(size=(nd, 3))),
+                             f=jnp.asarray(1e-3 * RNG.normal(size=(nd, 3))),
+                             tau=jnp.asarray(1e-3 * RNG.normal(size=(nd, 3))))
+    coef = _coef(geo, dt=2.0, strength=1e9)
+    a = _reference_step(st, geo, coef, b, _Cfg())
+    n = jax.jit(lambda s: native.step(s, geo, coef, b, _Cfg()))(st)
+    for k in ("u", "rot", "v", "omega", "f", "tau"):
+        ref = np.asarray(getattr(a, k))
+        np.testing.assert_allclose(getattr(n, k), ref, rtol=0, atol=1e-13 * np.abs(ref).max(), err_msg=k)
+    moving = np.asarray(b.moving)
+    np.testing.assert_allclose(np.asarray(n.u)[moving, axis], float(b.motion(2.0, None)[0]), rtol=1e-15)
+
+
 def test_step_under_vmap_runs_each_member():
     geo, b, st = _pulled_lattice(4)
     coef = _coef(geo, dt=2.0, strength=1e9)

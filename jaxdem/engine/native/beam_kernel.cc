@@ -311,7 +311,7 @@ struct Args3 {
 // (jaxdem.dims.three.quat_exp / drift_rotation: below |Δt ω½|² = 1e-12 the same series;
 // up to 1e-2 the Taylor series of cos and sin to round-off, beyond that libm).
 template <typename T>
-void drift(const Args3<T>& a, int64_t lo, int64_t hi) {
+void drift_scalar(const Args3<T>& a, int64_t lo, int64_t hi) {
   const T h = T(0.5) * a.dt;
   for (int64_t p = lo; p < hi; ++p) {
     T vh[3], wh[3];
@@ -844,6 +844,94 @@ JAXDEM_INLINE void store_group(const Args3<double>& a, int64_t b, int64_t nvalid
   }
 }
 #endif
+#if defined(__AVX2__) && !defined(__AVX512F__)
+// rows of 3 doubles of 4 DEs (12 contiguous values) as columns x, y, z, and back; the
+// last row is loaded masked and stored in two parts, so nothing past the 12 is touched
+JAXDEM_INLINE void load_rows3(const double* s, VecD* c) {
+  VecD t[4];
+  tr4(_mm256_loadu_pd(s), _mm256_loadu_pd(s + 3), _mm256_loadu_pd(s + 6),
+      _mm256_maskload_pd(s + 9, _mm256_set_epi64x(0, -1, -1, -1)), t);
+  c[0] = t[0]; c[1] = t[1]; c[2] = t[2];
+}
+JAXDEM_INLINE void store_rows3(double* d, const VecD* c) {
+  VecD r[4];
+  tr4((__m256d)c[0], (__m256d)c[1], (__m256d)c[2], _mm256_setzero_pd(), r);
+  _mm256_storeu_pd(d, (__m256d)r[0]);  // its 4th value is overwritten by the next row
+  _mm256_storeu_pd(d + 3, (__m256d)r[1]);
+  _mm256_storeu_pd(d + 6, (__m256d)r[2]);
+  _mm_storeu_pd(d + 9, _mm256_castpd256_pd128((__m256d)r[3]));
+  d[11] = r[3][2];
+}
+JAXDEM_INLINE VecD lanes_of_bools(const bool* p) {  // 4 bools → all-ones / zero lanes
+  int32_t b4;
+  __builtin_memcpy(&b4, p, 4);
+  return (VecD)_mm256_castsi256_pd(_mm256_cmpgt_epi64(_mm256_cvtepu8_epi64(_mm_cvtsi32_si128(b4)),
+                                                      _mm256_setzero_si256()));
+}
+
+// drift_scalar for DEs p .. p + 3 in lanes, the same arithmetic lane by lane (false, nothing
+// written: a rotation step |Δt ω½|² ≥ 1e-2 in some lane, left to drift_scalar's libm branch)
+JAXDEM_INLINE bool drift4(const Args3<double>& a, int64_t p) {
+  using V = VecD;
+  const V h = cst<V>(0.5 * a.dt), dt = cst<V>(a.dt);
+  V v0[3], f0[3], w0[3], t0[3], u0[3], vh[3], wh[3], uo[3];
+  load_rows3(a.v0 + 3 * p, v0); load_rows3(a.f0 + 3 * p, f0);
+  load_rows3(a.w0 + 3 * p, w0); load_rows3(a.tau0 + 3 * p, t0);
+  const V im = (V)_mm256_loadu_pd(a.inv_m + p), iJ = (V)_mm256_loadu_pd(a.inv_J + p);
+  for (int c = 0; c < 3; ++c) {
+    vh[c] = v0[c] + h * f0[c] * im;
+    wh[c] = w0[c] + h * t0[c] * iJ;
+  }
+  const V rx = dt * wh[0], ry = dt * wh[1], rz = dt * wh[2];
+  const V t2 = rx * rx + ry * ry + rz * rz;
+  if (_mm256_movemask_pd((__m256d)(V)(t2 < cst<V>(1e-2))) != 0xF) return false;
+  load_rows3(a.u0 + 3 * p, u0);
+  const V fixed = lanes_of_bools(a.fixed + p), moving = lanes_of_bools(a.moving + p);
+  const V pu = (V)_mm256_and_pd((__m256d)moving, _mm256_set1_pd(a.U));
+  for (int c = 0; c < 3; ++c) {
+    const V x = u0[c] + dt * vh[c];
+    uo[c] = a.axis == c ? (V)_mm256_blendv_pd((__m256d)x, (__m256d)pu, (__m256d)fixed) : x;
+  }
+  const auto tiny = t2 < cst<V>(1e-12);
+  const V x2 = cst<V>(0.25) * t2;
+  const V pw_t = cst<V>(1) + x2 * (cst<V>(-1.0 / 2) + x2 * (cst<V>(1.0 / 24) + x2 * (cst<V>(-1.0 / 720) + x2 * (cst<V>(1.0 / 40320)))));
+  const V half_t = cst<V>(0.5) * (cst<V>(1) + x2 * (cst<V>(-1.0 / 6) + x2 * (cst<V>(1.0 / 120) + x2 * (cst<V>(-1.0 / 5040) + x2 * (cst<V>(1.0 / 362880))))));
+  const V half = tiny ? cst<V>(0.5) - t2 / cst<V>(48) : half_t;
+  const V pw = tiny ? cst<V>(1) - t2 / cst<V>(8) : pw_t;
+  const V px = half * rx, py = half * ry, pz = half * rz;
+  V q[4];
+  const double* q0 = a.q0 + 4 * p;
+  tr4(_mm256_loadu_pd(q0), _mm256_loadu_pd(q0 + 4), _mm256_loadu_pd(q0 + 8), _mm256_loadu_pd(q0 + 12), q);
+  const V qw = q[0], qx = q[1], qy = q[2], qz = q[3];
+  const V nw = pw * qw - px * qx - py * qy - pz * qz;
+  const V nx = pw * qx + px * qw + py * qz - pz * qy;
+  const V ny = pw * qy - px * qz + py * qw + pz * qx;
+  const V nz = pw * qz + px * qy - py * qx + pz * qw;
+  const V inv = cst<V>(1) / vsqrt(nw * nw + nx * nx + ny * ny + nz * nz);
+  V r[4];
+  tr4((__m256d)(nw * inv), (__m256d)(nx * inv), (__m256d)(ny * inv), (__m256d)(nz * inv), r);
+  double* o = a.q_out + 4 * p;
+  for (int k = 0; k < 4; ++k) _mm256_storeu_pd(o + 4 * k, (__m256d)r[k]);
+  store_rows3(a.v_out + 3 * p, vh);
+  store_rows3(a.w_out + 3 * p, wh);
+  store_rows3(a.u_out + 3 * p, uo);
+  return true;
+}
+#endif
+
+// The drift of DEs lo .. hi − 1: 4 at a time in lanes where AVX2 holds 4 doubles (the
+// scalar loop was latency-bound: ≈ 110 cycles of dependent root, division and series a DE)
+template <typename T>
+void drift(const Args3<T>& a, int64_t lo, int64_t hi) {
+#if defined(__AVX2__) && !defined(__AVX512F__)
+  if constexpr (std::is_same_v<T, double>) {
+    for (; lo + 4 <= hi; lo += 4)
+      if (!drift4(a, lo)) drift_scalar(a, lo, lo + 4);
+  }
+#endif
+  drift_scalar(a, lo, hi);
+}
+
 template <typename T, bool BREAK, bool SCALED>
 void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
   using V = typename Lanes<T>::V;
