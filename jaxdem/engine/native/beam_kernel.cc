@@ -717,11 +717,18 @@ JAXDEM_INLINE void load_group(const Args3<double>& a, int64_t b, int64_t nvalid,
   const int64_t i0 = a.bi[b], i1 = a.bi[b + 1], i2 = a.bi[b + 2], i3 = a.bi[b + 3];
   const int64_t j0 = a.bj[b], j1 = a.bj[b + 1], j2 = a.bj[b + 2], j3 = a.bj[b + 3];
   const double* u = a.u;
-  auto du = [&](int64_t i, int64_t j) {
-    return _mm256_sub_pd(_mm256_maskload_pd(u + 3 * j, m3), _mm256_maskload_pd(u + 3 * i, m3));
-  };
   VecD c[4];
-  tr4(du(i0, j0), du(i1, j1), du(i2, j2), du(i3, j3), c);
+  // rows of 3 loaded as 4 (the 4th lane unused): masked loads only where a row is the
+  // last DE's (masked loads were slower on this AMD EPYC)
+  if (std::max({i0, i1, i2, i3, j0, j1, j2, j3}) + 1 < a.n) {
+    auto du = [&](int64_t i, int64_t j) { return _mm256_sub_pd(_mm256_loadu_pd(u + 3 * j), _mm256_loadu_pd(u + 3 * i)); };
+    tr4(du(i0, j0), du(i1, j1), du(i2, j2), du(i3, j3), c);
+  } else {
+    auto du = [&](int64_t i, int64_t j) {
+      return _mm256_sub_pd(_mm256_maskload_pd(u + 3 * j, m3), _mm256_maskload_pd(u + 3 * i, m3));
+    };
+    tr4(du(i0, j0), du(i1, j1), du(i2, j2), du(i3, j3), c);
+  }
   G.du[0] = c[0]; G.du[1] = c[1]; G.du[2] = c[2];
   const double* q = a.q;
   tr4(_mm256_loadu_pd(q + 4 * i0), _mm256_loadu_pd(q + 4 * i1), _mm256_loadu_pd(q + 4 * i2),
@@ -759,7 +766,12 @@ JAXDEM_INLINE void load_group(const Args3<float>& a, int64_t b, int64_t nvalid, 
   const float* u = a.u;
   const float* q = a.q;
   VecF c[4];
-  rows([&](int k) { return _mm_sub_ps(_mm_maskload_ps(u + 3 * j[k], m3), _mm_maskload_ps(u + 3 * i[k], m3)); }, c);
+  int64_t top = 0;
+  for (int k = 0; k < 8; ++k) top = std::max({top, i[k], j[k]});
+  if (top + 1 < a.n)  // as for doubles: masked loads only for the last DE's row
+    rows([&](int k) { return _mm_sub_ps(_mm_loadu_ps(u + 3 * j[k]), _mm_loadu_ps(u + 3 * i[k])); }, c);
+  else
+    rows([&](int k) { return _mm_sub_ps(_mm_maskload_ps(u + 3 * j[k], m3), _mm_maskload_ps(u + 3 * i[k], m3)); }, c);
   G.du[0] = c[0]; G.du[1] = c[1]; G.du[2] = c[2];
   rows([&](int k) { return _mm_loadu_ps(q + 4 * i[k]); }, G.qi);
   rows([&](int k) { return _mm_loadu_ps(q + 4 * j[k]); }, G.qj);
@@ -847,20 +859,30 @@ JAXDEM_INLINE void store_group(const Args3<double>& a, int64_t b, int64_t nvalid
 #if defined(__AVX2__) && !defined(__AVX512F__)
 // rows of 3 doubles of 4 DEs (12 contiguous values) as columns x, y, z, and back; the
 // last row is loaded masked and stored in two parts, so nothing past the 12 is touched
+JAXDEM_INLINE __m256d last_row(const double* s) {  // [s0, s1, s2, 0], nothing past s2 read
+  return _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(s)), _mm_load_sd(s + 2), 1);
+}
 JAXDEM_INLINE void load_rows3(const double* s, VecD* c) {
   VecD t[4];
-  tr4(_mm256_loadu_pd(s), _mm256_loadu_pd(s + 3), _mm256_loadu_pd(s + 6),
-      _mm256_maskload_pd(s + 9, _mm256_set_epi64x(0, -1, -1, -1)), t);
+  tr4(_mm256_loadu_pd(s), _mm256_loadu_pd(s + 3), _mm256_loadu_pd(s + 6), last_row(s + 9), t);
   c[0] = t[0]; c[1] = t[1]; c[2] = t[2];
 }
-JAXDEM_INLINE void store_rows3(double* d, const VecD* c) {
-  VecD r[4];
-  tr4((__m256d)c[0], (__m256d)c[1], (__m256d)c[2], _mm256_setzero_pd(), r);
+JAXDEM_INLINE void store_rows(double* d, const VecD* r) {  // 4 rows [x, y, z, ·]
   _mm256_storeu_pd(d, (__m256d)r[0]);  // its 4th value is overwritten by the next row
   _mm256_storeu_pd(d + 3, (__m256d)r[1]);
   _mm256_storeu_pd(d + 6, (__m256d)r[2]);
   _mm_storeu_pd(d + 9, _mm256_castpd256_pd128((__m256d)r[3]));
   d[11] = r[3][2];
+}
+JAXDEM_INLINE void store_rows3(double* d, const VecD* c) {
+  VecD r[4];
+  tr4((__m256d)c[0], (__m256d)c[1], (__m256d)c[2], _mm256_setzero_pd(), r);
+  store_rows(d, r);
+}
+JAXDEM_INLINE void load_rows(const double* s, VecD* r) {  // 4 rows of 3, lane 3 unspecified
+  r[0] = (VecD)_mm256_loadu_pd(s); r[1] = (VecD)_mm256_loadu_pd(s + 3);
+  r[2] = (VecD)_mm256_loadu_pd(s + 6);
+  r[3] = (VecD)last_row(s + 9);
 }
 JAXDEM_INLINE VecD lanes_of_bools(const bool* p) {  // 4 bools → all-ones / zero lanes
   int32_t b4;
@@ -997,7 +1019,7 @@ void bonds(const Args3<T>& a, int64_t lo, int64_t hi) {
 }
 
 template <typename T>
-void particles(const Args3<T>& a, int64_t lo, int64_t hi) {
+void particles_scalar(const Args3<T>& a, int64_t lo, int64_t hi) {
   for (int64_t p = lo; p < hi; ++p) {
     const int32_t* row = a.table + p * a.k;
     T s[6] = {0, 0, 0, 0, 0, 0};
@@ -1029,6 +1051,56 @@ void particles(const Args3<T>& a, int64_t lo, int64_t hi) {
       }
     }
   }
+}
+
+#if defined(__AVX2__) && !defined(__AVX512F__)
+// particles_scalar for DEs p .. p + 3, each DE's sums as one row in a register (the same
+// additions in the same order, lane by lane), rows stored back without a transpose
+JAXDEM_INLINE void particles4(const Args3<double>& a, int64_t p) {
+  VecD sf[4], sm[4];
+  for (int l = 0; l < 4; ++l) {
+    const int32_t* row = a.table + (p + l) * a.k;
+    __m256d f = _mm256_setzero_pd(), mo = _mm256_setzero_pd();
+    for (int64_t r = 0; r < a.k; ++r) {
+      const int64_t e = row[r];
+      const bool side = e >= a.m;
+      const double* rec = a.ends + 9 * (side ? e - a.m : e);
+      // 4 values from 3: the 4th is the next record's or, past the zero record M, the
+      // buffer's slack (2M + 1 rows of 6 ≥ 9M + 10 values for M ≥ 2); lane 3 is not used
+      f = _mm256_fmadd_pd(_mm256_set1_pd(side ? -1.0 : 1.0), _mm256_loadu_pd(rec), f);
+      mo = _mm256_add_pd(mo, _mm256_loadu_pd(rec + (side ? 6 : 3)));
+    }
+    sf[l] = (VecD)f; sm[l] = (VecD)mo;
+  }
+  store_rows(a.f + 3 * p, sf);
+  store_rows(a.tau + 3 * p, sm);
+  if (!a.v_out) return;
+  const VecD h = cst<VecD>(0.5 * a.dt);
+  const __m256d on_axis = _mm256_castsi256_pd(
+      _mm256_cmpeq_epi64(_mm256_set_epi64x(3, 2, 1, 0), _mm256_set1_epi64x(a.axis)));
+  VecD v[4], w[4];
+  load_rows(a.v_out + 3 * p, v);
+  load_rows(a.w_out + 3 * p, w);
+  for (int l = 0; l < 4; ++l) {
+    const VecD vc = v[l] + h * sf[l] * cst<VecD>(a.inv_m[p + l]);
+    const VecD pv = cst<VecD>(a.moving[p + l] ? a.V : 0.0);
+    v[l] = a.fixed[p + l] ? (VecD)_mm256_blendv_pd((__m256d)vc, (__m256d)pv, on_axis) : vc;
+    w[l] = w[l] + h * sm[l] * cst<VecD>(a.inv_J[p + l]);
+  }
+  store_rows(a.v_out + 3 * p, v);
+  store_rows(a.w_out + 3 * p, w);
+}
+#endif
+
+// The DE pass (reduction of the bond records + second half kick) of DEs lo .. hi − 1
+template <typename T>
+void particles(const Args3<T>& a, int64_t lo, int64_t hi) {
+#if defined(__AVX2__) && !defined(__AVX512F__)
+  if constexpr (std::is_same_v<T, double>)
+    if (a.m >= 2)
+      for (; lo + 4 <= hi; lo += 4) particles4(a, lo);
+#endif
+  particles_scalar(a, lo, hi);
 }
 
 std::atomic<int64_t> g_ns{0}, g_calls{0};  // time inside the force pass (bench/step.py)
