@@ -528,11 +528,17 @@ struct Kin3 {
 JAXDEM_INLINE bool all_lanes(bool m) { return m; }
 template <typename M>
 JAXDEM_INLINE bool all_lanes(M m) {  // a group-wide branch: every lane's condition holds
+#if defined(__AVX__)
+  if constexpr (sizeof(M) == 32) {  // one movemask (GCC extracted and tested each lane)
+    if constexpr (sizeof(m[0]) == 8) return _mm256_movemask_pd((__m256d)m) == 0xF;
+    else return _mm256_movemask_ps((__m256)m) == 0xFF;
+  }
+#endif
   constexpr int W = sizeof(M) / sizeof(m[0]);
-  bool r = true;
+  auto r = m[0];
 #pragma GCC unroll 16
-  for (int k = 0; k < W; ++k) r = r && m[k] != 0;
-  return r;
+  for (int k = 1; k < W; ++k) r &= m[k];
+  return r != 0;
 }
 
 // 1 − 1/√(1 + x) = Σ b_k x^k (k ≥ 1): on |x| < 1e-3 the terms past b_6 are below 4.3e-19 of it
