@@ -528,6 +528,9 @@ struct Kin3 {
 JAXDEM_INLINE bool all_lanes(bool m) { return m; }
 template <typename M>
 JAXDEM_INLINE bool all_lanes(M m) {  // a group-wide branch: every lane's condition holds
+#ifdef JAXDEM_MCA_SERIES  // bench/law_mca.py: one path only, 1 the series, 0 the exact law
+  return JAXDEM_MCA_SERIES;
+#endif
 #if defined(__AVX__)
   if constexpr (sizeof(M) == 32) {  // one movemask (GCC extracted and tested each lane)
     if constexpr (sizeof(m[0]) == 8) return _mm256_movemask_pd((__m256d)m) == 0xF;
@@ -976,6 +979,9 @@ void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
     }
     Group3<V> G;
     load_group(a, b, nk, G);
+#ifdef JAXDEM_MCA_SERIES  // bench/law_mca.py: llvm-mca's region, the float64 law
+    if constexpr (std::is_same_v<T, double> && BREAK && !SCALED) __asm__ volatile("# LLVM-MCA-BEGIN law");
+#endif
     Kin3<V> K;
     kinematics3(G.du, G.qi, G.qj, G.L0, G.C0, K);
     V fi[3], mi[3], mj[3], N, Tq, M2;
@@ -995,6 +1001,9 @@ void bonds3_impl(const Args3<T>& a, int64_t lo, int64_t hi) {
       const V tq = vabs(Tq) * rb_Jt;
       seq = cst<V>(0.5) * (sn + vsqrt(sn * sn + cst<V>(4) * (tq * tq)));
     }
+#ifdef JAXDEM_MCA_SERIES
+    if constexpr (std::is_same_v<T, double> && BREAK && !SCALED) __asm__ volatile("# LLVM-MCA-END law");
+#endif
     store_group<T, BREAK, SCALED>(a, b, nk, fi, mi, mj, seq);
   }
 }
