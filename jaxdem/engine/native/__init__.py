@@ -90,11 +90,13 @@ def _cpu_tag() -> bytes:
     return platform.processor().encode() + platform.machine().encode()
 
 
-def _compile() -> Path:
+def _compile(source: Path = SOURCE) -> Path:
+    """The kernel library built from `source` (the package's kernel; bench/ab_step.py
+    builds others), from the cache when it is there."""
     cxx = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++")
     if not cxx:
         raise NativeUnavailable("no C++ compiler found (set $CXX or install g++)")
-    key = hashlib.sha256(b"\0".join([SOURCE.read_bytes(), " ".join(FLAGS).encode(),
+    key = hashlib.sha256(b"\0".join([source.read_bytes(), " ".join(FLAGS).encode(),
                                       jaxlib.__version__.encode(), cxx.encode(),
                                       _cpu_tag()])).hexdigest()[:16]
     lib = _cache_dir() / f"beam_kernel-{key}.so"
@@ -103,7 +105,7 @@ def _compile() -> Path:
     lib.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=lib.parent)  # atomic: build, then rename
     os.close(fd)
-    cmd = [cxx, *FLAGS, "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp]
+    cmd = [cxx, *FLAGS, "-I", jax.ffi.include_dir(), str(source), "-o", tmp]
     try:
         try:
             out = subprocess.run(cmd, capture_output=True, text=True)
