@@ -21,6 +21,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <cstdlib>
+#include <memory>
 #include <mutex>
 #include <thread>
 #include <type_traits>
@@ -1126,23 +1127,46 @@ std::atomic<int64_t> g_ns{0}, g_calls{0};  // time inside the force pass (bench/
 template <typename A>  // Args<T> (2D) or Args3<T> (3D): drift, bonds, particles overloaded
 struct Shared {
   const A* a;
-  int64_t bond_chunk, de_chunk, n_bond_chunks, n_de_chunks, n_drift_chunks;
-  std::atomic<int64_t> next_drift{0}, drift_done{0}, next_bond{0}, bonds_done{0}, next_de{0};
+  int64_t bond_chunk, de_chunk, n_bond_chunks, n_de_chunks, n_drift_chunks, threads = 1;
+  std::atomic<int64_t> drift_done{0}, bonds_done{0};
+  std::atomic<int> arrivals{0};
+  std::unique_ptr<std::atomic<uint8_t>[]> claimed;  // the chunks of drift, bonds, DE pass
+
+  void init(int64_t n_threads) {
+    threads = std::max<int64_t>(1, n_threads);
+    claimed.reset(new std::atomic<uint8_t>[n_drift_chunks + n_bond_chunks + n_de_chunks]());
+  }
+  // Thread k of T starts each phase k/T of the way through its chunks, then takes what the
+  // others left: the same thread drifts, bonds and reduces the same part of the sample, so
+  // what it reads back was mostly written from its own cache (sharing chunks in order sent
+  // half the records and drifted DEs from one core's cache to the other's), and a thread
+  // that is slowed down is still helped. Chunks change who computes, never how.
+  template <typename Run>
+  void phase(int64_t k, std::atomic<uint8_t>* flags, int64_t n, Run run) {
+    const int64_t start = n * k / threads;
+    for (int64_t i = 0; i < n; ++i) {
+      const int64_t c = start + i < n ? start + i : start + i - n;
+      if (!flags[c].exchange(1, std::memory_order_acq_rel)) run(c);
+    }
+  }
 
   static void run(void* self) { static_cast<Shared*>(self)->work(); }
   void work() {
-    for (int64_t c; (c = next_drift.fetch_add(1)) < n_drift_chunks;) {
+    const int64_t k = arrivals.fetch_add(1, std::memory_order_relaxed) % threads;
+    std::atomic<uint8_t>* f = claimed.get();
+    phase(k, f, n_drift_chunks, [&](int64_t c) {
       drift(*a, c * de_chunk, std::min(a->n, (c + 1) * de_chunk));
       drift_done.fetch_add(1, std::memory_order_release);
-    }
+    });
     while (drift_done.load(std::memory_order_acquire) < n_drift_chunks) cpu_relax();
-    for (int64_t c; (c = next_bond.fetch_add(1)) < n_bond_chunks;) {
+    phase(k, f + n_drift_chunks, n_bond_chunks, [&](int64_t c) {
       bonds(*a, c * bond_chunk, std::min(a->m, (c + 1) * bond_chunk));
       bonds_done.fetch_add(1, std::memory_order_release);
-    }
+    });
     while (bonds_done.load(std::memory_order_acquire) < n_bond_chunks) cpu_relax();
-    for (int64_t c; (c = next_de.fetch_add(1)) < n_de_chunks;)
+    phase(k, f + n_drift_chunks + n_bond_chunks, n_de_chunks, [&](int64_t c) {
       particles(*a, c * de_chunk, std::min(a->n, (c + 1) * de_chunk));
+    });
   }
 };
 
@@ -1158,6 +1182,8 @@ class Pool {
     static Pool* pool = new Pool();  // never destroyed: workers are detached
     return *pool;
   }
+
+  int threads() const { return n_workers_ + 1; }
 
   void run(void (*fn)(void*), void* arg) {
     if (n_workers_ == 0 || busy_.test_and_set(std::memory_order_acquire)) {
@@ -1237,6 +1263,7 @@ void run_pass(A& a) {
   sh.n_bond_chunks = (a.m + sh.bond_chunk - 1) / sh.bond_chunk;
   sh.n_de_chunks = a.energy ? 0 : (a.n + sh.de_chunk - 1) / sh.de_chunk;
   sh.n_drift_chunks = a.v_out ? sh.n_de_chunks : 0;
+  sh.init(Pool::get().threads());
   const auto t0 = std::chrono::steady_clock::now();
   Pool::get().run(&Shared<A>::run, &sh);
   g_ns.fetch_add(std::chrono::duration_cast<std::chrono::nanoseconds>(
