@@ -271,6 +271,10 @@ void particles(const Args<T>& a, int64_t lo, int64_t hi) {
 //   ∂U/∂d   = N e + (H_e (ā·e)/|a_raw| + H_a) b/L − H_b a/L   (force on i; on j its negative)
 //   ∂U/∂φ_k = C h_k − (H_e / (2|a_raw|)) f_k × b              (moment on k: its negative)
 // β = 1/φ² − (1 + cos φ)/(2φ sin φ) (its series below φ² = 0.1).
+// A group of W bonds whose end rotations are all small (sin² φ < 1e-2, cos φ > 0) takes
+// series for φ/sin φ = asin(s)/s and β, and one for 1 − 1/|a_raw| where |a_raw|² − 1 <
+// 1e-3 in every lane: no root, arctangent or division there, the same loads to round-off
+// (the law was latency-bound on its divisions and roots; bench/law_mca.py).
 
 template <typename T>
 struct Args3 {
