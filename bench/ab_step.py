@@ -7,12 +7,14 @@
 On this VM the speed of the machine drifts by tens of per cent between minutes, so two
 runs of `bench/step.py` a minute apart do not compare. Here every source is built (as the
 package builds its kernel, same flags and cache), registered under its own FFI target
-names, and its 3D step jitted as a scan of `--steps` steps on the 46³ lattice of
-`bench/step.py --dim 3` (breaking on; `--dim 2`: the driver's chunk on a 2D sample of
-`bench/step.py`), all of them on the same input buffers; then one
-chunk of each runs in turn, `--rounds` times, each from the same state. Prints per source the best and the median ns per bond-step, and the median over
-the rounds of each source's time over the first's (the ratio of neighbouring chunks,
-which the drift moves least). Needs a C++ compiler.
+names, and its step jitted: a scan of `--steps` steps on the 46³ lattice of `bench/step.py
+--dim 3` (breaking on), or with `--dim 2` the driver's chunk on a 2D sample of
+`bench/step.py`, all of them on the same input buffers. Then one chunk of each runs in
+turn, `--rounds` times, each from the same state. Prints per source the best and the
+median ns per bond-step, the median over the rounds of its time over the first source's
+(the ratio of neighbouring chunks, which the drift moves least), and the largest
+difference of its first chunk's outputs from the first source's: 0 for the same
+arithmetic, and a check that each source's own kernel ran. Needs a C++ compiler.
 """
 
 from __future__ import annotations
@@ -56,8 +58,11 @@ def chunk_exe(targets, fn, args):
     the constants, at other addresses: on this VM that alone moved the time by up to 30 %)."""
     real = native._targets
     native._targets = targets  # read while tracing only
+
+    def fresh(*a):  # a new function each time: jit would reuse the first source's trace
+        return fn(*a)
     try:
-        return jax.jit(fn).lower(*args).compile()
+        return jax.jit(fresh).lower(*args).compile()
     finally:
         native._targets = real
 
@@ -94,8 +99,9 @@ def main(argv=None) -> None:
     fn, args, m = problem(a.dim, a.side, a.sample, a.precision, a.steps)
     args = jax.tree_util.tree_map(jax.device_put, args)
     exes = [chunk_exe(register(src, f"_ab{k}"), fn, args) for k, src in enumerate(a.sources)]
-    for exe in exes:  # warm up
-        jax.block_until_ready(exe(*args))
+    first = [jax.tree_util.tree_leaves(exe(*args)) for exe in exes]  # warm up
+    diffs = [max(float(abs(x.astype(float) - y.astype(float)).max()) for x, y in zip(o, first[0]))
+             for o in first]
     times = [[] for _ in exes]
     for _ in range(a.rounds):  # every chunk starts from the same state
         for exe, t in zip(exes, times):
@@ -105,10 +111,11 @@ def main(argv=None) -> None:
     what = f"{a.side}³ lattice" if a.dim == 3 else f"2D sample {a.sample}"
     print(f"{what}, {m} bonds, {a.precision}, breaking on, {a.rounds} rounds of {a.steps} "
           f"steps; ns per bond-step")
-    print(f"{'source':44} {'best':>7} {'median':>7} {'ratio to the first (median)':>28}")
-    for src, t in zip(a.sources, times):
+    print(f"{'source':44} {'best':>7} {'median':>7} {'ratio to the first (median)':>28} "
+          f"{'max |Δ| vs the first':>20}")
+    for src, t, d in zip(a.sources, times, diffs):
         ratio = statistics.median(x / y for x, y in zip(t, times[0]))
-        print(f"{str(src)[-44:]:44} {min(t):7.2f} {statistics.median(t):7.2f} {ratio:28.3f}")
+        print(f"{str(src)[-44:]:44} {min(t):7.2f} {statistics.median(t):7.2f} {ratio:28.3f} {d:20.3g}")
     print("reproduce: python bench/ab_step.py " + " ".join(sys.argv[1:] if argv is None else argv))
 
 
