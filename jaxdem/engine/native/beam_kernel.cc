@@ -1253,12 +1253,143 @@ class Pool {
   std::condition_variable cv_;
 };
 
+// The 3D step as a pipeline instead of three phases with barriers between them: a task is
+// a chunk of one phase, run by whichever thread finds it ready — a DE chunk once every
+// bond in its table rows is done (and its own drift), a bond chunk once both ends of each
+// of its bonds have drifted, a drift chunk at any time. The first thread to arrive takes
+// bonds first, the others drift and DE chunks first: the drift and the DE pass are
+// memory-bound and the bonds compute-bound, so the threads overlap the two kinds instead
+// of sharing the bandwidth in the same phase (bench/ab_step.py: 0.94 of the barrier
+// pass's time, 46³ lattice, float64). Readiness is read from prefix counters (the chunks
+// done in a row from the first), so it needs no order of completion; a sample not
+// ordered in space only makes the DE pass wait longer, never changes a result.
+template <typename T>
+struct Pipe3 {
+  const Args3<T>* a;
+  int64_t B, D, n_bc, n_dc;  // chunk sizes (bonds, DEs) and counts
+  bool drift;
+  std::unique_ptr<std::atomic<uint8_t>[]> drift_done, bond_done;
+  std::unique_ptr<std::atomic<int64_t>[]> bond_need, de_need;  // -1: not yet computed
+  std::atomic<int64_t> next_drift{0}, next_bond{0}, next_de{0};
+  std::atomic<int64_t> drift_prefix{0}, bond_prefix{0}, de_done{0};
+  std::atomic<int> arrivals{0};
+
+  Pipe3(const Args3<T>& args, int64_t bond_chunk, int64_t de_chunk)
+      : a(&args), B(bond_chunk), D(de_chunk), n_bc((args.m + B - 1) / B), n_dc((args.n + D - 1) / D),
+        drift(args.v_out != nullptr), drift_done(new std::atomic<uint8_t>[n_dc]),
+        bond_done(new std::atomic<uint8_t>[n_bc]), bond_need(new std::atomic<int64_t>[n_bc]),
+        de_need(new std::atomic<int64_t>[n_dc]) {
+    for (int64_t c = 0; c < n_bc; ++c) { bond_done[c].store(0); bond_need[c].store(-1); }
+    for (int64_t d = 0; d < n_dc; ++d) { drift_done[d].store(0); de_need[d].store(-1); }
+    if (!drift) drift_prefix.store(n_dc);
+  }
+
+  static void advance(std::atomic<int64_t>& prefix, std::atomic<uint8_t>* done, int64_t n) {
+    int64_t p = prefix.load(std::memory_order_acquire);
+    while (p < n && done[p].load(std::memory_order_acquire))
+      if (prefix.compare_exchange_weak(p, p + 1, std::memory_order_acq_rel)) ++p;
+  }
+  // DEs [0, x) a bond chunk reads: 1 + its largest end
+  int64_t need_of_bonds(int64_t c) {
+    int64_t x = bond_need[c].load(std::memory_order_relaxed);
+    if (x >= 0) return x;
+    x = 0;
+    for (int64_t b = c * B, e = std::min(a->m, (c + 1) * B); b < e; ++b)
+      x = std::max<int64_t>(x, 1 + std::max(a->bi[b], a->bj[b]));
+    bond_need[c].store(x, std::memory_order_relaxed);
+    return x;
+  }
+  // bonds [0, x) a DE chunk reads: 1 + the largest bond of its table rows (2M: none)
+  int64_t need_of_des(int64_t d) {
+    int64_t x = de_need[d].load(std::memory_order_relaxed);
+    if (x >= 0) return x;
+    x = 0;
+    const int32_t* t = a->table + d * D * a->k;
+    for (int64_t r = 0, e = (std::min(a->n, (d + 1) * D) - d * D) * a->k; r < e; ++r) {
+      const int64_t v = t[r];
+      x = std::max<int64_t>(x, v < a->m ? v + 1 : (v < 2 * a->m ? v - a->m + 1 : 0));
+    }
+    de_need[d].store(x, std::memory_order_relaxed);
+    return x;
+  }
+  template <typename Ready, typename Run>
+  bool claim(std::atomic<int64_t>& next, int64_t count, Ready ready, Run run) {
+    int64_t c = next.load(std::memory_order_relaxed);
+    if (c >= count || !ready(c)) return false;
+    if (next.compare_exchange_strong(c, c + 1, std::memory_order_relaxed)) run(c);
+    return true;
+  }
+
+  static void run(void* self) { static_cast<Pipe3*>(self)->work(); }
+  void work() {
+    auto lo_hi = [](int64_t c, int64_t size, int64_t n) {
+      return std::make_pair(c * size, std::min(n, (c + 1) * size));
+    };
+    auto de = [&] {
+      return claim(next_de, n_dc,
+                   [&](int64_t d) {
+                     const int64_t bp = bond_prefix.load(std::memory_order_acquire);
+                     return drift_prefix.load(std::memory_order_acquire) > d &&
+                            (bp == n_bc || bp * B >= need_of_des(d));
+                   },
+                   [&](int64_t d) {
+                     auto [lo, hi] = lo_hi(d, D, a->n);
+                     particles(*a, lo, hi);
+                     de_done.fetch_add(1, std::memory_order_acq_rel);
+                   });
+    };
+    auto bond = [&] {
+      return claim(next_bond, n_bc,
+                   [&](int64_t c) {
+                     const int64_t dp = drift_prefix.load(std::memory_order_acquire);
+                     return dp == n_dc || dp * D >= need_of_bonds(c);
+                   },
+                   [&](int64_t c) {
+                     auto [lo, hi] = lo_hi(c, B, a->m);
+                     bonds(*a, lo, hi);
+                     bond_done[c].store(1, std::memory_order_release);
+                     advance(bond_prefix, bond_done.get(), n_bc);
+                   });
+    };
+    auto dr = [&] {
+      return drift && claim(next_drift, n_dc, [](int64_t) { return true; },
+                            [&](int64_t d) {
+                              auto [lo, hi] = lo_hi(d, D, a->n);
+                              ::drift(*a, lo, hi);
+                              drift_done[d].store(1, std::memory_order_release);
+                              advance(drift_prefix, drift_done.get(), n_dc);
+                            });
+    };
+    // the first thread to arrive computes bonds first; the others do the memory-bound
+    // drift and DE pass first, so the two kinds overlap instead of sharing the bandwidth
+    const bool bonds_first = arrivals.fetch_add(1, std::memory_order_relaxed) == 0;
+    // until every DE chunk and every bond chunk is done (a bond in no table row — batch
+    // padding — is needed by no DE chunk, but its mask is still written)
+    while (de_done.load(std::memory_order_acquire) < n_dc ||
+           bond_prefix.load(std::memory_order_acquire) < n_bc) {
+      const bool did = bonds_first ? (bond() || de() || dr()) : (dr() || de() || bond());
+      if (!did) cpu_relax();
+    }
+  }
+};
+
 template <typename A>
 void run_pass(A& a) {
   using T = typename A::Real;
   if (a.ends) {
     T* pad = a.ends + A::kPad * a.m;
     for (int c = 0; c < A::kPadLen; ++c) pad[c] = T(0);
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  if constexpr (std::is_same_v<A, Args3<T>>) {
+    if (!a.energy) {
+      Pipe3<T> pipe(a, 1024, 512);
+      Pool::get().run(&Pipe3<T>::run, &pipe);
+      g_ns.fetch_add(std::chrono::duration_cast<std::chrono::nanoseconds>(
+          std::chrono::steady_clock::now() - t0).count(), std::memory_order_relaxed);
+      g_calls.fetch_add(1, std::memory_order_relaxed);
+      return;
+    }
   }
   Shared<A> sh;
   sh.a = &a;
@@ -1268,7 +1399,6 @@ void run_pass(A& a) {
   sh.n_de_chunks = a.energy ? 0 : (a.n + sh.de_chunk - 1) / sh.de_chunk;
   sh.n_drift_chunks = a.v_out ? sh.n_de_chunks : 0;
   sh.init(Pool::get().threads());
-  const auto t0 = std::chrono::steady_clock::now();
   Pool::get().run(&Shared<A>::run, &sh);
   g_ns.fetch_add(std::chrono::duration_cast<std::chrono::nanoseconds>(
       std::chrono::steady_clock::now() - t0).count(), std::memory_order_relaxed);
