@@ -1259,8 +1259,9 @@ class Pool {
 // of its bonds have drifted, a drift chunk at any time. The first thread to arrive takes
 // bonds first, the others drift and DE chunks first: the drift and the DE pass are
 // memory-bound and the bonds compute-bound, so the threads overlap the two kinds instead
-// of sharing the bandwidth in the same phase (bench/ab_step.py: 0.94 of the barrier
-// pass's time, 46³ lattice, float64). Readiness is read from prefix counters (the chunks
+// of sharing the bandwidth in the same phase (bench/ab_step.py, 46³ lattice, float64:
+// 0.90-0.94 of the barrier pass's time; the same without the roles measured the same).
+// Readiness is read from prefix counters (the chunks
 // done in a row from the first), so it needs no order of completion; a sample not
 // ordered in space only makes the DE pass wait longer, never changes a result.
 template <typename T>
