@@ -55,7 +55,7 @@ def register(source: Path, tag: str):
 def chunk_exe(targets, fn, args):
     """`fn` jitted for `args` with the kernel named by `targets`. Everything is an argument,
     so that every source reads the same buffers (a closure would give each its own copy of
-    the constants, at other addresses: on this VM that alone moved the time by up to 30 %)."""
+    the constants, at other addresses: on this VM that alone moved the time by 10–25 %)."""
     real = native._targets
     native._targets = targets  # read while tracing only
 
