@@ -1131,46 +1131,23 @@ std::atomic<int64_t> g_ns{0}, g_calls{0};  // time inside the force pass (bench/
 template <typename A>  // Args<T> (2D) or Args3<T> (3D): drift, bonds, particles overloaded
 struct Shared {
   const A* a;
-  int64_t bond_chunk, de_chunk, n_bond_chunks, n_de_chunks, n_drift_chunks, threads = 1;
-  std::atomic<int64_t> drift_done{0}, bonds_done{0};
-  std::atomic<int> arrivals{0};
-  std::unique_ptr<std::atomic<uint8_t>[]> claimed;  // the chunks of drift, bonds, DE pass
-
-  void init(int64_t n_threads) {
-    threads = std::max<int64_t>(1, n_threads);
-    claimed.reset(new std::atomic<uint8_t>[n_drift_chunks + n_bond_chunks + n_de_chunks]());
-  }
-  // Thread k of T starts each phase k/T of the way through its chunks, then takes what the
-  // others left: the same thread drifts, bonds and reduces the same part of the sample, so
-  // what it reads back was mostly written from its own cache (sharing chunks in order sent
-  // half the records and drifted DEs from one core's cache to the other's), and a thread
-  // that is slowed down is still helped. Chunks change who computes, never how.
-  template <typename Run>
-  void phase(int64_t k, std::atomic<uint8_t>* flags, int64_t n, Run run) {
-    const int64_t start = n * k / threads;
-    for (int64_t i = 0; i < n; ++i) {
-      const int64_t c = start + i < n ? start + i : start + i - n;
-      if (!flags[c].exchange(1, std::memory_order_acq_rel)) run(c);
-    }
-  }
+  int64_t bond_chunk, de_chunk, n_bond_chunks, n_de_chunks, n_drift_chunks;
+  std::atomic<int64_t> next_drift{0}, drift_done{0}, next_bond{0}, bonds_done{0}, next_de{0};
 
   static void run(void* self) { static_cast<Shared*>(self)->work(); }
   void work() {
-    const int64_t k = arrivals.fetch_add(1, std::memory_order_relaxed) % threads;
-    std::atomic<uint8_t>* f = claimed.get();
-    phase(k, f, n_drift_chunks, [&](int64_t c) {
+    for (int64_t c; (c = next_drift.fetch_add(1)) < n_drift_chunks;) {
       drift(*a, c * de_chunk, std::min(a->n, (c + 1) * de_chunk));
       drift_done.fetch_add(1, std::memory_order_release);
-    });
+    }
     while (drift_done.load(std::memory_order_acquire) < n_drift_chunks) cpu_relax();
-    phase(k, f + n_drift_chunks, n_bond_chunks, [&](int64_t c) {
+    for (int64_t c; (c = next_bond.fetch_add(1)) < n_bond_chunks;) {
       bonds(*a, c * bond_chunk, std::min(a->m, (c + 1) * bond_chunk));
       bonds_done.fetch_add(1, std::memory_order_release);
-    });
+    }
     while (bonds_done.load(std::memory_order_acquire) < n_bond_chunks) cpu_relax();
-    phase(k, f + n_drift_chunks + n_bond_chunks, n_de_chunks, [&](int64_t c) {
+    for (int64_t c; (c = next_de.fetch_add(1)) < n_de_chunks;)
       particles(*a, c * de_chunk, std::min(a->n, (c + 1) * de_chunk));
-    });
   }
 };
 
@@ -1186,8 +1163,6 @@ class Pool {
     static Pool* pool = new Pool();  // never destroyed: workers are detached
     return *pool;
   }
-
-  int threads() const { return n_workers_ + 1; }
 
   void run(void (*fn)(void*), void* arg) {
     if (n_workers_ == 0 || busy_.test_and_set(std::memory_order_acquire)) {
@@ -1256,14 +1231,13 @@ class Pool {
 // The 3D step as a pipeline instead of three phases with barriers between them: a task is
 // a chunk of one phase, run by whichever thread finds it ready — a DE chunk once every
 // bond in its table rows is done (and its own drift), a bond chunk once both ends of each
-// of its bonds have drifted, a drift chunk at any time. The first thread to arrive takes
-// bonds first, the others drift and DE chunks first: the drift and the DE pass are
-// memory-bound and the bonds compute-bound, so the threads overlap the two kinds instead
-// of sharing the bandwidth in the same phase (bench/ab_step.py, 46³ lattice, float64:
-// 0.90-0.94 of the barrier pass's time; the same without the roles measured the same).
-// Readiness is read from prefix counters (the chunks
-// done in a row from the first), so it needs no order of completion; a sample not
-// ordered in space only makes the DE pass wait longer, never changes a result.
+// of its bonds have drifted, a drift chunk at any time; DE chunks first, then bonds, then
+// drift. The drift and the DE pass are memory-bound and the bonds compute-bound, so the
+// threads overlap the two kinds instead of sharing the bandwidth in the same phase
+// (bench/ab_step.py, 46³ lattice, float64: 0.90 of the barrier pass's time; giving the
+// threads different orders measured the same). Readiness is read from prefix counters
+// (the chunks done in a row from the first), so it needs no order of completion; a sample
+// not ordered in space only makes the DE pass wait longer, never changes a result.
 template <typename T>
 struct Pipe3 {
   const Args3<T>* a;
@@ -1273,7 +1247,6 @@ struct Pipe3 {
   std::unique_ptr<std::atomic<int64_t>[]> bond_need, de_need;  // -1: not yet computed
   std::atomic<int64_t> next_drift{0}, next_bond{0}, next_de{0};
   std::atomic<int64_t> drift_prefix{0}, bond_prefix{0}, de_done{0};
-  std::atomic<int> arrivals{0};
 
   Pipe3(const Args3<T>& args, int64_t bond_chunk, int64_t de_chunk)
       : a(&args), B(bond_chunk), D(de_chunk), n_bc((args.m + B - 1) / B), n_dc((args.n + D - 1) / D),
@@ -1361,15 +1334,11 @@ struct Pipe3 {
                               advance(drift_prefix, drift_done.get(), n_dc);
                             });
     };
-    // the first thread to arrive computes bonds first; the others do the memory-bound
-    // drift and DE pass first, so the two kinds overlap instead of sharing the bandwidth
-    const bool bonds_first = arrivals.fetch_add(1, std::memory_order_relaxed) == 0;
     // until every DE chunk and every bond chunk is done (a bond in no table row — batch
     // padding — is needed by no DE chunk, but its mask is still written)
     while (de_done.load(std::memory_order_acquire) < n_dc ||
            bond_prefix.load(std::memory_order_acquire) < n_bc) {
-      const bool did = bonds_first ? (bond() || de() || dr()) : (dr() || de() || bond());
-      if (!did) cpu_relax();
+      if (!(de() || bond() || dr())) cpu_relax();
     }
   }
 };
@@ -1399,7 +1368,6 @@ void run_pass(A& a) {
   sh.n_bond_chunks = (a.m + sh.bond_chunk - 1) / sh.bond_chunk;
   sh.n_de_chunks = a.energy ? 0 : (a.n + sh.de_chunk - 1) / sh.de_chunk;
   sh.n_drift_chunks = a.v_out ? sh.n_de_chunks : 0;
-  sh.init(Pool::get().threads());
   Pool::get().run(&Shared<A>::run, &sh);
   g_ns.fetch_add(std::chrono::duration_cast<std::chrono::nanoseconds>(
       std::chrono::steady_clock::now() - t0).count(), std::memory_order_relaxed);
