@@ -533,7 +533,7 @@ struct Kin3 {
 JAXDEM_INLINE bool all_lanes(bool m) { return m; }
 template <typename M>
 JAXDEM_INLINE bool all_lanes(M m) {  // a group-wide branch: every lane's condition holds
-#ifdef JAXDEM_MCA_SERIES  // bench/law_mca.py: one path only, 1 the series, 0 the exact law
+#ifdef JAXDEM_MCA_SERIES  // bench/law_mca.py (assembly to analyse, never run): 1 the series, 0 the exact law
   return JAXDEM_MCA_SERIES;
 #endif
 #if defined(__AVX__)
@@ -840,16 +840,19 @@ JAXDEM_INLINE void store_group(const Args3<T>& a, int64_t b, int64_t nvalid, con
 // 4 bonds at once: the mask as lanes, the records transposed back to rows, vector stores
 // (36 contiguous values). Streaming stores were slower on two threads (the DE pass then
 // read from memory what was still in the cache).
+JAXDEM_INLINE VecD lanes_of_bools(const bool* p) {  // 4 bools → all-ones / zero lanes
+  int32_t b4;
+  __builtin_memcpy(&b4, p, 4);
+  return (VecD)_mm256_castsi256_pd(_mm256_cmpgt_epi64(_mm256_cvtepu8_epi64(_mm_cvtsi32_si128(b4)),
+                                                      _mm256_setzero_si256()));
+}
 template <bool BREAK, bool SCALED>
 JAXDEM_INLINE void store_group(const Args3<double>& a, int64_t b, int64_t nvalid,
                                const VecD* fi, const VecD* mi, const VecD* mj, VecD seq) {
   double* rec = a.ends + 9 * b;
   if (nvalid < 4)
     return store_group_scalar<double, BREAK, SCALED>(a, b, nvalid, fi, mi, mj, seq);
-  int32_t in4;
-  __builtin_memcpy(&in4, a.intact + b, 4);
-  __m256d ok = _mm256_castsi256_pd(_mm256_cmpgt_epi64(_mm256_cvtepu8_epi64(_mm_cvtsi32_si128(in4)),
-                                                       _mm256_setzero_si256()));
+  __m256d ok = (__m256d)lanes_of_bools(a.intact + b);
   if constexpr (BREAK) {
     const __m256d limit = SCALED ? _mm256_mul_pd(_mm256_set1_pd(a.strength), _mm256_loadu_pd(a.sscale + b))
                                  : _mm256_set1_pd(a.strength);
@@ -872,7 +875,7 @@ JAXDEM_INLINE void store_group(const Args3<double>& a, int64_t b, int64_t nvalid
 #endif
 #if defined(__AVX2__) && !defined(__AVX512F__)
 // rows of 3 doubles of 4 DEs (12 contiguous values) as columns x, y, z, and back; the
-// last row is loaded masked and stored in two parts, so nothing past the 12 is touched
+// last row is loaded and stored in two parts, so nothing past the 12 is touched
 JAXDEM_INLINE __m256d last_row(const double* s) {  // [s0, s1, s2, 0], nothing past s2 read
   return _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(s)), _mm_load_sd(s + 2), 1);
 }
@@ -898,12 +901,6 @@ JAXDEM_INLINE void load_rows(const double* s, VecD* r) {  // 4 rows of 3, lane 3
   r[2] = (VecD)_mm256_loadu_pd(s + 6);
   r[3] = (VecD)last_row(s + 9);
 }
-JAXDEM_INLINE VecD lanes_of_bools(const bool* p) {  // 4 bools → all-ones / zero lanes
-  int32_t b4;
-  __builtin_memcpy(&b4, p, 4);
-  return (VecD)_mm256_castsi256_pd(_mm256_cmpgt_epi64(_mm256_cvtepu8_epi64(_mm_cvtsi32_si128(b4)),
-                                                      _mm256_setzero_si256()));
-}
 
 // drift_scalar for DEs p .. p + 3 in lanes, the same arithmetic lane by lane (false, nothing
 // written: a rotation step |Δt ω½|² ≥ 1e-2 in some lane, left to drift_scalar's libm branch)
@@ -920,7 +917,7 @@ JAXDEM_INLINE bool drift4(const Args3<double>& a, int64_t p) {
   }
   const V rx = dt * wh[0], ry = dt * wh[1], rz = dt * wh[2];
   const V t2 = rx * rx + ry * ry + rz * rz;
-  if (_mm256_movemask_pd((__m256d)(V)(t2 < cst<V>(1e-2))) != 0xF) return false;
+  if (!all_lanes(t2 < cst<V>(1e-2))) return false;
   load_rows3(a.u0 + 3 * p, u0);
   const V fixed = lanes_of_bools(a.fixed + p), moving = lanes_of_bools(a.moving + p);
   const V pu = (V)_mm256_and_pd((__m256d)moving, _mm256_set1_pd(a.U));
@@ -1343,24 +1340,9 @@ struct Pipe3 {
   }
 };
 
+// the phases one after another, each shared by the pool (2D, the energy pass)
 template <typename A>
-void run_pass(A& a) {
-  using T = typename A::Real;
-  if (a.ends) {
-    T* pad = a.ends + A::kPad * a.m;
-    for (int c = 0; c < A::kPadLen; ++c) pad[c] = T(0);
-  }
-  const auto t0 = std::chrono::steady_clock::now();
-  if constexpr (std::is_same_v<A, Args3<T>>) {
-    if (!a.energy) {
-      Pipe3<T> pipe(a, 1024, 512);
-      Pool::get().run(&Pipe3<T>::run, &pipe);
-      g_ns.fetch_add(std::chrono::duration_cast<std::chrono::nanoseconds>(
-          std::chrono::steady_clock::now() - t0).count(), std::memory_order_relaxed);
-      g_calls.fetch_add(1, std::memory_order_relaxed);
-      return;
-    }
-  }
+void run_barrier(A& a) {
   Shared<A> sh;
   sh.a = &a;
   sh.bond_chunk = 2048;
@@ -1369,6 +1351,25 @@ void run_pass(A& a) {
   sh.n_de_chunks = a.energy ? 0 : (a.n + sh.de_chunk - 1) / sh.de_chunk;
   sh.n_drift_chunks = a.v_out ? sh.n_de_chunks : 0;
   Pool::get().run(&Shared<A>::run, &sh);
+}
+
+template <typename A>
+void run_pass(A& a) {
+  using T = typename A::Real;
+  if (a.ends) {
+    T* pad = a.ends + A::kPad * a.m;
+    for (int c = 0; c < A::kPadLen; ++c) pad[c] = T(0);
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  bool piped = false;
+  if constexpr (std::is_same_v<A, Args3<T>>) {
+    if (!a.energy) {
+      Pipe3<T> pipe(a, 1024, 512);
+      Pool::get().run(&Pipe3<T>::run, &pipe);
+      piped = true;
+    }
+  }
+  if (!piped) run_barrier(a);
   g_ns.fetch_add(std::chrono::duration_cast<std::chrono::nanoseconds>(
       std::chrono::steady_clock::now() - t0).count(), std::memory_order_relaxed);
   g_calls.fetch_add(1, std::memory_order_relaxed);
