@@ -19,8 +19,6 @@ Needs a C++ compiler (`$CXX`, else g++), like the kernel.
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -63,7 +61,7 @@ def write_sample(folder: Path, side: int, strength: float) -> tuple[int, int]:
 
 
 def build(source: Path, out: Path) -> None:
-    cxx = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++")
+    cxx = native.compiler()
     if not cxx:
         sys.exit("kernel_phases: no C++ compiler (set $CXX or install g++)")
     flags = [f for f in native.FLAGS if f not in ("-shared", "-fPIC")]

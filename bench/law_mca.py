@@ -18,7 +18,6 @@ measured in-cache bond pass: use it to compare versions of the law, and
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import shutil
 import subprocess
@@ -32,7 +31,7 @@ from jaxdem.engine import native
 
 
 def simulate(source: Path, series: bool, mcpu: str, iterations: int) -> dict:
-    cxx = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++")
+    cxx = native.compiler()
     mca = shutil.which("llvm-mca")
     if not cxx or not mca:
         sys.exit("law_mca: needs a C++ compiler ($CXX or g++) and llvm-mca")

@@ -90,10 +90,15 @@ def _cpu_tag() -> bytes:
     return platform.processor().encode() + platform.machine().encode()
 
 
+def compiler() -> str | None:
+    """The C++ compiler the kernel is built with: $CXX, else g++ or c++ (None: none)."""
+    return os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++")
+
+
 def _compile(source: Path = SOURCE) -> Path:
     """The kernel library built from `source` (the package's kernel; bench/ab_step.py
     builds others), from the cache when it is there."""
-    cxx = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++")
+    cxx = compiler()
     if not cxx:
         raise NativeUnavailable("no C++ compiler found (set $CXX or install g++)")
     key = hashlib.sha256(b"\0".join([source.read_bytes(), " ".join(FLAGS).encode(),
