@@ -94,6 +94,9 @@ def main(argv=None) -> None:
     p.add_argument("--steps", type=int, default=10, help="steps per chunk")
     p.add_argument("--rounds", type=int, default=20)
     a = p.parse_args(argv)
+    missing = [str(x) for x in a.sources if not x.is_file()]
+    if missing:
+        sys.exit(f"ab_step: no such kernel source: {', '.join(missing)}")
     if not native.available():
         sys.exit(f"ab_step: the native kernel cannot be built here: {native.build_error()}")
     fn, args, m = problem(a.dim, a.side, a.sample, a.precision, a.steps)

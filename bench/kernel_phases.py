@@ -95,6 +95,9 @@ def main(argv=None) -> None:
     p.add_argument("--pairs", type=int, default=3, help="rounds of alternating runs")
     p.add_argument("--reps", type=int, default=5, help="passes per run (best is kept)")
     a = p.parse_args(argv)
+    missing = [str(x) for x in a.sources if not x.is_file()]
+    if missing:
+        sys.exit(f"kernel_phases: no such kernel source: {', '.join(missing)}")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         n, m = write_sample(tmp, a.side, a.strength)

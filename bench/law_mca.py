@@ -53,6 +53,9 @@ def main(argv=None) -> None:
     p.add_argument("--mcpu", default="native", help="llvm-mca's CPU model (native: this one)")
     p.add_argument("--iterations", type=int, default=200)
     a = p.parse_args(argv)
+    missing = [str(x) for x in [a.source] if not x.is_file()]
+    if missing:
+        sys.exit(f"law_mca: no such kernel source: {', '.join(missing)}")
     print(f"{'path':8} {'instructions':>12} {'cycles/group':>12} {'throughput bound':>16}")
     for name, series in (("series", True), ("exact", False)):
         r = simulate(a.source, series, a.mcpu, a.iterations)
